@@ -1,0 +1,110 @@
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from affordgrasp.geometry import SE3
+
+AffordanceSource = Literal["oobb", "pca", "manual", "filtered"]
+
+
+@dataclass(frozen=True)
+class GraspAffordance:
+    """A grasp affordance: a full hand pose at the grasp centre, plus where it came from.
+
+    The grasp frame ``T_robot_grasp`` has its origin at the grasp centre (the point between the
+    fingers where the object is held, on or inside the object), its z axis along the approach
+    direction (from the palm towards the object, usually pointing down) and its x axis along the
+    closing direction of the fingers. y = z × x.
+
+    Attributes:
+        T_robot_grasp: Grasp pose in the robot frame.
+        width: Opening width the object needs between the fingers, m.
+        segment: Label of the segment it came from (-1 for a manual affordance).
+        source: Which extractor made it.
+        score: Extractor's confidence in [0, 1]; higher is better.
+        support: Number of frames' candidates behind it (1 before temporal filtering).
+        id: Stable index in the list it belongs to (-1 before it is assigned).
+        labels: Feasibility labels added later (reachable, arm, collision, ...).
+    """
+
+    T_robot_grasp: SE3
+    width: float
+    segment: int = -1
+    source: AffordanceSource = "oobb"
+    score: float = 0.0
+    support: int = 1
+    id: int = -1
+    labels: dict[str, Any] | None = None
+
+    @property
+    def position(self) -> NDArray[np.float64]:
+        """Grasp centre, (3,), m, robot frame."""
+        return self.T_robot_grasp.translation
+
+    @property
+    def approach(self) -> NDArray[np.float64]:
+        """Unit approach direction (grasp z axis), (3,), robot frame."""
+        return self.T_robot_grasp.rotation()[:, 2]
+
+    @property
+    def closing(self) -> NDArray[np.float64]:
+        """Unit closing direction (grasp x axis), (3,), robot frame."""
+        return self.T_robot_grasp.rotation()[:, 0]
+
+    def with_(self, **changes: Any) -> GraspAffordance:
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "id": self.id,
+            "position": [round(float(v), 6) for v in self.position],
+            "quaternion_wxyz": [round(float(v), 6) for v in self.T_robot_grasp.wxyz],
+            "approach": [round(float(v), 6) for v in self.approach],
+            "closing": [round(float(v), 6) for v in self.closing],
+            "width": round(float(self.width), 6),
+            "segment": int(self.segment),
+            "source": self.source,
+            "support": int(self.support),
+            "score": round(float(self.score), 6),
+        }
+        if self.labels:
+            d["labels"] = self.labels
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> GraspAffordance:
+        T = SE3(np.concatenate([np.asarray(d["quaternion_wxyz"], float), d["position"]]))
+        return cls(
+            T,
+            float(d["width"]),
+            int(d.get("segment", -1)),
+            d.get("source", "filtered"),
+            float(d.get("score", 0.0)),
+            int(d.get("support", 1)),
+            int(d.get("id", -1)),
+            d.get("labels"),
+        )
+
+
+def grasp_frame(
+    position: NDArray[np.floating], approach: NDArray[np.floating], closing: NDArray[np.floating]
+) -> SE3:
+    """Grasp pose from a centre (3,), an approach direction and a closing direction (robot frame).
+
+    ``closing`` is made orthogonal to ``approach`` (Gram-Schmidt); both are normalised.
+    """
+    z = np.asarray(approach, float)
+    z = z / np.linalg.norm(z)
+    x = np.asarray(closing, float) - np.dot(closing, z) * z
+    nx = np.linalg.norm(x)
+    if nx < 1e-9:  # closing parallel to approach: pick any orthogonal direction
+        x = np.cross(z, [1.0, 0, 0] if abs(z[0]) < 0.9 else [0, 1.0, 0])
+        nx = np.linalg.norm(x)
+    x = x / nx
+    y = np.cross(z, x)
+    return SE3.from_rotation_and_translation(np.stack([x, y, z], axis=1), position)

@@ -1,0 +1,1 @@
+"""Subcommands of the ``affordgrasp`` CLI; each module defines ``register(subparsers)``."""

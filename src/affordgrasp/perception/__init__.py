@@ -1,0 +1,1 @@
+"""Step I: into the robot frame, crop to the box, remove outliers, segment."""
