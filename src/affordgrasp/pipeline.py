@@ -1,0 +1,143 @@
+"""Steps I-III and the temporal filter, joined: one camera frame in, filtered affordances out.
+
+``Pipeline`` is what ``affordgrasp extract`` runs and what the robot loop calls every frame.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from affordgrasp.affordances import (
+    ExtractorConfig,
+    GraspAffordance,
+    TemporalFilter,
+    TemporalFilterConfig,
+    extract_affordances,
+)
+from affordgrasp.errors import BoxEmptyError, InputError
+from affordgrasp.io import PointCloud, SceneSpec
+from affordgrasp.perception import (
+    PreprocessConfig,
+    Segmentation,
+    SegmentationConfig,
+    preprocess,
+    segment,
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineConfig:
+    """Every knob of steps I-III and the filter, with defaults that need no tuning per scene.
+
+    Attributes:
+        preprocess: Transform, crop, voxel and outlier settings (step I).
+        segmentation: Euclidean clustering and region growing settings (step I).
+        extractor: Candidate spacing, hand opening and scoring (step III).
+        extractors: Names of the registered extractors to run on every segment.
+        temporal: Window and support of the temporal filter.
+    """
+
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+    segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
+    extractor: ExtractorConfig = field(default_factory=ExtractorConfig)
+    extractors: tuple[str, ...] = ("oobb", "pca")
+    temporal: TemporalFilterConfig = field(default_factory=TemporalFilterConfig)
+
+    def __post_init__(self) -> None:
+        if not self.extractors:
+            raise InputError("PipelineConfig.extractors must name at least one extractor")
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """What one frame produced.
+
+    Attributes:
+        segmentation: The segmented robot-frame cloud, or None when the box was empty.
+        candidates: This frame's unfiltered grasp candidates.
+        affordances: The filter's representatives after this frame (ids assigned).
+        processing_ms: Time spent on this frame (steps I-III and the filter), ms.
+    """
+
+    segmentation: Segmentation | None
+    candidates: list[GraspAffordance]
+    affordances: list[GraspAffordance]
+    processing_ms: float
+
+
+class Pipeline:
+    """Processes a stream of camera frames of one box into filtered grasp affordances.
+
+    Args:
+        scene: Camera pose, box and camera model.
+        config: Pipeline settings.
+        seed: Seeds the random choice between equal OOBB axes, for repeatable runs.
+    """
+
+    def __init__(
+        self, scene: SceneSpec, *, config: PipelineConfig | None = None, seed: int = 0
+    ) -> None:
+        self.scene = scene
+        self.config = config if config is not None else PipelineConfig()
+        self._rng = np.random.default_rng(seed)
+        self._filter = TemporalFilter(self.config.temporal)
+        self._camera_position = scene.T_robot_camera.translation.copy()
+
+    def __repr__(self) -> str:
+        return f"Pipeline(box={self.scene.box!r}, extractors={self.config.extractors})"
+
+    @property
+    def affordances(self) -> list[GraspAffordance]:
+        """The current filtered affordances."""
+        return self._filter.representatives()
+
+    def reset(self) -> None:
+        """Forget past frames (after the scene changed, e.g. after a grasp)."""
+        self._filter.reset()
+
+    def set_camera_pose(self, scene: SceneSpec) -> None:
+        """Use a new camera pose (the robot moved its head) for the following frames."""
+        self.scene = scene
+        self._camera_position = scene.T_robot_camera.translation.copy()
+
+    def segment(self, cloud_camera: PointCloud) -> Segmentation:
+        """Step I only: robot frame, crop, clean and segment one frame."""
+        cloud_robot = preprocess(
+            cloud_camera, self.scene.T_robot_camera, self.scene.box, config=self.config.preprocess
+        )
+        return segment(
+            cloud_robot, camera_position=self._camera_position, config=self.config.segmentation
+        )
+
+    def process(self, cloud_camera: PointCloud) -> FrameResult:
+        """Steps I-III on one camera-frame cloud, then push its candidates into the filter.
+
+        A frame whose box is empty (nothing left after cropping) still advances the filter,
+        so old candidates age out.
+        """
+        t0 = time.perf_counter()
+        seg: Segmentation | None
+        try:
+            seg = self.segment(cloud_camera)
+        except BoxEmptyError:
+            seg = None
+        candidates: list[GraspAffordance] = []
+        if seg is not None and seg.n_segments:
+            candidates = extract_affordances(
+                seg,
+                box=self.scene.box,
+                extractors=self.config.extractors,
+                config=self.config.extractor,
+                rng=self._rng,
+            )
+        affordances = self._filter.update(candidates)
+        ms = (time.perf_counter() - t0) * 1000.0
+        return FrameResult(seg, candidates, affordances, ms)
+
+    def run(self, clouds_camera: Sequence[PointCloud]) -> list[FrameResult]:
+        """Process frames in order; the last result holds the final affordances."""
+        return [self.process(c) for c in clouds_camera]

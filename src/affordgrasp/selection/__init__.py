@@ -1,0 +1,27 @@
+"""Steps IV and V: choosing the next affordance, by the operator or by a named policy, with the
+memory of failed grasps."""
+
+from affordgrasp.selection._memory import FailedGrasp, FailureMemory
+from affordgrasp.selection._policies import (
+    ClearanceAware,
+    HighestFirst,
+    SelectionContext,
+    SelectionPolicy,
+    get_policy,
+    is_executable,
+    policy_names,
+    register_policy,
+)
+
+__all__ = [
+    "ClearanceAware",
+    "FailedGrasp",
+    "FailureMemory",
+    "HighestFirst",
+    "SelectionContext",
+    "SelectionPolicy",
+    "get_policy",
+    "is_executable",
+    "policy_names",
+    "register_policy",
+]

@@ -1,0 +1,175 @@
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from affordgrasp.affordances import GraspAffordance
+from affordgrasp.errors import InputError
+from affordgrasp.geometry import BoxSpec
+from affordgrasp.perception import Segmentation
+from affordgrasp.selection._memory import FailureMemory
+
+
+@dataclass
+class SelectionContext:
+    """What a policy may use: what the robot sees and remembers, never simulator ground truth.
+
+    Attributes:
+        box: The source box's inner volume.
+        memory: Failed grasps of this episode.
+        segmentation: The latest segmented cloud (robot frame), if any.
+    """
+
+    box: BoxSpec
+    memory: FailureMemory = field(default_factory=FailureMemory)
+    segmentation: Segmentation | None = None
+
+
+def is_executable(a: GraspAffordance) -> bool:
+    """True unless the feasibility labels say unreachable or colliding (unlabelled counts as ok)."""
+    if not a.labels:
+        return True
+    return bool(a.labels.get("reachable", True)) and bool(a.labels.get("collision_free", True))
+
+
+class SelectionPolicy(Protocol):
+    """Step V: choose the next affordance to execute, or None when none is acceptable."""
+
+    name: str
+
+    def select(
+        self, affordances: Sequence[GraspAffordance], context: SelectionContext
+    ) -> GraspAffordance | None: ...
+
+
+_POLICIES: dict[str, Callable[[], SelectionPolicy]] = {}
+
+
+def register_policy(name: str, factory: Callable[[], SelectionPolicy]) -> None:
+    """Make a policy selectable by name (``affordgrasp run --policy NAME``)."""
+    if name in _POLICIES:
+        raise InputError(f"a selection policy named {name!r} is already registered")
+    _POLICIES[name] = factory
+
+
+def policy_names() -> list[str]:
+    return sorted(_POLICIES)
+
+
+def get_policy(name: str) -> SelectionPolicy:
+    """A new instance of the policy registered as ``name``."""
+    try:
+        return _POLICIES[name]()
+    except KeyError:
+        raise InputError(
+            f"unknown selection policy {name!r}; choose one of {', '.join(policy_names())}"
+        ) from None
+
+
+@dataclass(frozen=True, kw_only=True)
+class HighestFirst:
+    """The paper's heuristic (Sec. IV-C): the highest affordance, skipping any closer than
+    ``failure_radius`` to one of the last three failed grasps.
+
+    Attributes:
+        failure_radius: Skip radius around recent failures, m.
+        recent_failures: How many recent failures to compare with (the paper: 3).
+    """
+
+    name: str = "highest"
+    failure_radius: float = 0.05
+    recent_failures: int = 3
+
+    def select(
+        self, affordances: Sequence[GraspAffordance], context: SelectionContext
+    ) -> GraspAffordance | None:
+        ok = [
+            a
+            for a in affordances
+            if is_executable(a)
+            and context.memory.distance_to_recent(a.position, self.recent_failures)
+            >= self.failure_radius
+        ]
+        return max(ok, key=lambda a: float(a.position[2])) if ok else None
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClearanceAware:
+    """Ours: rank by how free the hand's path is, as the point cloud shows it.
+
+    Each executable affordance gets a cost from what a top-down grasp would meet: points inside
+    the volume the two fingers sweep down to the grasp (other objects or walls in the way),
+    points above the grasp centre that belong to other segments (the object lies under something),
+    too little distance to the box walls for the fingers, and nearness to any past failure.
+    Height is only a tie-breaker, so a high but blocked object is not chosen first.
+
+    Attributes:
+        finger_thickness: Finger width across the closing direction and depth along it, m.
+        finger_length: How far above the grasp centre the swept finger volume reaches, m.
+        failure_radius: Radius around past failures that is avoided, m.
+    """
+
+    name: str = "clearance"
+    finger_thickness: float = 0.025
+    finger_length: float = 0.10
+    failure_radius: float = 0.05
+
+    def cost(self, a: GraspAffordance, context: SelectionContext, tree: cKDTree | None) -> float:
+        """Lower is better; dimensionless."""
+        c = 0.0
+        seg = context.segmentation
+        # Walls: the opened fingers need width/2 + thickness of room on both sides.
+        opened = a.width / 2 + 0.02 + self.finger_thickness
+        R = a.T_robot_grasp.rotation()
+        tips = a.position + np.outer([-opened, opened], R[:, 0])
+        wall = float(np.min(context.box.wall_distance(tips)))
+        c += 4.0 * max(0.0, 0.01 - wall) / 0.01
+        if seg is not None and tree is not None and len(seg.cloud):
+            pts = seg.cloud.points
+            # Finger volumes: boxes beside the grasp along ±closing, from the grasp centre up.
+            hits = 0
+            for sgn in (-1.0, 1.0):
+                centre = a.position + sgn * opened * R[:, 0] - 0.5 * self.finger_length * R[:, 2]
+                idx = tree.query_ball_point(centre, r=0.5 * self.finger_length + 0.01)
+                if idx:
+                    local = (pts[idx] - centre) @ R
+                    inside = (
+                        (np.abs(local[:, 0]) < self.finger_thickness / 2)
+                        & (np.abs(local[:, 1]) < self.finger_thickness)
+                        & (np.abs(local[:, 2]) < 0.5 * self.finger_length - 0.005)
+                    )
+                    hits += int(inside.sum())
+            c += min(hits, 60) / 20.0
+            # Covered: other segments' points above the centre within the hand's footprint.
+            idx = tree.query_ball_point(a.position, r=max(0.04, a.width / 2 + 0.01))
+            if idx:
+                idx_arr = np.asarray(idx)
+                other = seg.labels[idx_arr] != a.segment
+                above = pts[idx_arr, 2] > a.position[2] + 0.01
+                c += min(int((other & above).sum()), 40) / 10.0
+        # Failures: avoid every failed spot of the episode, the recent ones most.
+        for k, f in enumerate(reversed(context.memory.failures)):
+            d = float(np.linalg.norm(f.position - a.position))
+            if d < self.failure_radius:
+                c += 3.0 if k < 3 else 1.0
+        c -= 0.5 * float(a.score)
+        c -= 2.0 * float(a.position[2] - context.box.floor_z)  # tie-break: higher is better
+        return c
+
+    def select(
+        self, affordances: Sequence[GraspAffordance], context: SelectionContext
+    ) -> GraspAffordance | None:
+        ok = [a for a in affordances if is_executable(a)]
+        if not ok:
+            return None
+        seg = context.segmentation
+        tree = cKDTree(seg.cloud.points) if seg is not None and len(seg.cloud) else None
+        return min(ok, key=lambda a: self.cost(a, context, tree))
+
+
+register_policy("highest", HighestFirst)
+register_policy("clearance", ClearanceAware)
