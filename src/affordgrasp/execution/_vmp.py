@@ -85,14 +85,17 @@ class VMP:
         out: NDArray[np.float64] = self._psi(np.atleast_1d(np.asarray(x, float))) @ self.weights
         return out
 
-    def fit(self, demos: Sequence[ArrayLike] | ArrayLike) -> VMP:
+    def fit(self, demos: NDArray[np.floating] | Sequence[NDArray[np.floating]]) -> VMP:
         """Learn the shape from demonstrations sampled uniformly in time.
 
         Args:
             demos: One (T, D) array or a list of them (each may have its own T); positions in
                 any unit, the same for all.
         """
-        arrs = [np.asarray(demos, float)] if np.ndim(demos) == 2 else [np.asarray(d, float) for d in demos]  # type: ignore[arg-type]
+        if isinstance(demos, np.ndarray) and demos.ndim == 2:
+            arrs = [np.asarray(demos, dtype=np.float64)]
+        else:
+            arrs = [np.asarray(d, dtype=np.float64) for d in demos]
         if not arrs:
             raise InputError("VMP.fit needs at least one demonstration")
         D = arrs[0].shape[1] if arrs[0].ndim == 2 else -1
@@ -110,7 +113,7 @@ class VMP:
         Y = np.concatenate(rows_y)
         K = Psi.shape[1]
         A = Psi.T @ Psi + self.config.ridge * np.eye(K)
-        self.weights = np.linalg.solve(A, Psi.T @ Y)
+        self.weights = np.asarray(np.linalg.solve(A, Psi.T @ Y), dtype=np.float64)
         self.demo_start = np.mean([a[0] for a in arrs], axis=0)
         self.demo_goal = np.mean([a[-1] for a in arrs], axis=0)
         return self

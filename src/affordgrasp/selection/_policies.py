@@ -39,7 +39,8 @@ def is_executable(a: GraspAffordance) -> bool:
 class SelectionPolicy(Protocol):
     """Step V: choose the next affordance to execute, or None when none is acceptable."""
 
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def select(
         self, affordances: Sequence[GraspAffordance], context: SelectionContext
