@@ -1,6 +1,55 @@
 """Steps II and III: grasp affordances from segments or from a line on the image, and the
 temporal filter over the last frames."""
 
+from affordgrasp.affordances._candidates import closing_from_principal_axes
+from affordgrasp.affordances._config import ExtractorConfig
+from affordgrasp.affordances._extractors import (
+    AffordanceExtractor,
+    ExtractorFactory,
+    OobbExtractor,
+    PcaExtractor,
+    extract_affordances,
+    extractor_names,
+    get_extractor,
+    register_extractor,
+)
+from affordgrasp.affordances._geometry import (
+    OrientedBox,
+    PrincipalAxes,
+    oriented_bounding_box,
+    oriented_bounding_box_pca,
+    pca,
+)
+from affordgrasp.affordances._manual import manual_affordance, points_under_line
+from affordgrasp.affordances._temporal import (
+    TemporalCluster,
+    TemporalFilter,
+    TemporalFilterConfig,
+)
 from affordgrasp.affordances._types import AffordanceSource, GraspAffordance, grasp_frame
 
-__all__ = ["AffordanceSource", "GraspAffordance", "grasp_frame"]
+__all__ = [
+    "AffordanceExtractor",
+    "AffordanceSource",
+    "ExtractorConfig",
+    "ExtractorFactory",
+    "GraspAffordance",
+    "OobbExtractor",
+    "OrientedBox",
+    "PcaExtractor",
+    "PrincipalAxes",
+    "TemporalCluster",
+    "TemporalFilter",
+    "TemporalFilterConfig",
+    "closing_from_principal_axes",
+    "extract_affordances",
+    "extractor_names",
+    "get_extractor",
+    "grasp_frame",
+    "manual_affordance",
+    "oriented_bounding_box",
+    "oriented_bounding_box_pca",
+    "pca",
+    "points_under_line",
+    "register_extractor",
+]
