@@ -29,7 +29,10 @@ def synthetic_frames(seed: int, k: int) -> tuple[SceneSpec, list[PointCloud]]:
     sc = cluttered_box_scene(seed)
     frame = render(sc.primitives, sc.intrinsics, sc.T_robot_camera)
     rng = np.random.default_rng(1000 + seed)
-    clouds = [frame_to_cloud(frame.with_depth(kinect_noise(frame.depth, rng)), sc.intrinsics) for _ in range(k)]
+    clouds = [
+        frame_to_cloud(frame.with_depth(kinect_noise(frame.depth, rng)), sc.intrinsics)
+        for _ in range(k)
+    ]
     return sc.scene_spec(), clouds
 
 
@@ -47,7 +50,13 @@ def dev_frames(folder: Path, k: int) -> tuple[SceneSpec, list[PointCloud]]:
         zn = z + rng.normal(0, 1, z.shape) * sigma
         keep = rng.random(z.shape) >= 0.01
         pts = clean.points[keep] * (zn[keep] / z[keep])[:, None]
-        clouds.append(PointCloud(pts.astype(np.float32), None, clean.pixels[keep] if clean.pixels is not None else None))
+        clouds.append(
+            PointCloud(
+                pts.astype(np.float32),
+                None,
+                clean.pixels[keep] if clean.pixels is not None else None,
+            )
+        )
     return scene, clouds
 
 
@@ -88,12 +97,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--scenes", type=int, default=4, help="synthetic scenes (default 4)")
     ap.add_argument("--frames", type=int, default=10, help="noisy frames per scene (default 10)")
-    ap.add_argument("--dev-scenes", type=Path, help="folder of dev scenes instead of synthetic ones")
+    ap.add_argument(
+        "--dev-scenes", type=Path, help="folder of dev scenes instead of synthetic ones"
+    )
     args = ap.parse_args(argv)
     try:
         import open3d  # noqa: F401
     except ImportError:
-        print("open3d is not installed: run `make bench` (it installs the bench extra)", file=sys.stderr)
+        print(
+            "open3d is not installed: run `make bench` (it installs the bench extra)",
+            file=sys.stderr,
+        )
         return 2
     if args.dev_scenes:
         sources = [dev_frames(d, args.frames) for d in sorted(args.dev_scenes.glob("scene_*"))]
@@ -122,7 +136,9 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
     )
-    print(f"affordgrasp is {mr / mo:.2f}x the speed of the Open3D equivalent (target >= 2x, aim 3x)")
+    print(
+        f"affordgrasp is {mr / mo:.2f}x the speed of the Open3D equivalent (target >= 2x, aim 3x)"
+    )
     return 0
 
 

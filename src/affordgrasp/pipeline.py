@@ -24,8 +24,7 @@ from affordgrasp.perception import (
     PreprocessConfig,
     Segmentation,
     SegmentationConfig,
-    preprocess,
-    segment,
+    segment_frame,
 )
 
 
@@ -85,7 +84,6 @@ class Pipeline:
         self.config = config if config is not None else PipelineConfig()
         self._rng = np.random.default_rng(seed)
         self._filter = TemporalFilter(self.config.temporal)
-        self._camera_position = scene.T_robot_camera.translation.copy()
 
     def __repr__(self) -> str:
         return f"Pipeline(box={self.scene.box!r}, extractors={self.config.extractors})"
@@ -102,15 +100,15 @@ class Pipeline:
     def set_camera_pose(self, scene: SceneSpec) -> None:
         """Use a new camera pose (the robot moved its head) for the following frames."""
         self.scene = scene
-        self._camera_position = scene.T_robot_camera.translation.copy()
 
     def segment(self, cloud_camera: PointCloud) -> Segmentation:
         """Step I only: robot frame, crop, clean and segment one frame."""
-        cloud_robot = preprocess(
-            cloud_camera, self.scene.T_robot_camera, self.scene.box, config=self.config.preprocess
-        )
-        return segment(
-            cloud_robot, camera_position=self._camera_position, config=self.config.segmentation
+        return segment_frame(
+            cloud_camera,
+            self.scene.T_robot_camera,
+            self.scene.box,
+            preprocess_config=self.config.preprocess,
+            segmentation_config=self.config.segmentation,
         )
 
     def process(self, cloud_camera: PointCloud) -> FrameResult:

@@ -21,7 +21,9 @@ _PALETTE = [
 ]  # fmt: skip
 
 
-def hand_outline(affordance: GraspAffordance, *, finger_length: float = 0.06) -> NDArray[np.float64]:
+def hand_outline(
+    affordance: GraspAffordance, *, finger_length: float = 0.06
+) -> NDArray[np.float64]:
     """Polyline (7, 3) of a two-finger sketch of the hand, robot frame, m.
 
     Fingertips sit just past the grasp centre along the approach; the palm is ``finger_length``
@@ -110,14 +112,18 @@ def draw_top_view(
         xy = np.atleast_2d(xy)
         return np.stack([(hi[1] - xy[:, 1]) * pixels_per_m, (hi[0] - xy[:, 0]) * pixels_per_m], 1)
 
-    inner = (np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * np.array(box.size[:2]) / 2) @ R2.T + c2
+    inner = (
+        np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * np.array(box.size[:2]) / 2
+    ) @ R2.T + c2
     d.line([tuple(p) for p in to_px(inner)], fill=(90, 90, 90), width=2)
     if points_robot is not None and len(points_robot):
         order = np.argsort(points_robot[:, 2])  # draw low points first
         px = to_px(points_robot[order, :2]).astype(int)
         if labels is not None:
             lab = labels[order]
-            col = np.array([_PALETTE[k % len(_PALETTE)] if k >= 0 else (200, 200, 200) for k in lab])
+            col = np.array(
+                [_PALETTE[k % len(_PALETTE)] if k >= 0 else (200, 200, 200) for k in lab]
+            )
         elif colors is not None:
             col = colors[order]
         else:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -71,16 +73,16 @@ def tilted_approach(
     """Approach (unit, from the palm into the object): against the normal, within the tilt limit."""
     if normal_up is None or max_tilt_rad <= 0:
         return _DOWN.copy()
-    n = float(np.linalg.norm(normal_up))
+    n = math.sqrt(float(normal_up @ normal_up))
     if n < 1e-9:
         return _DOWN.copy()
     want = -normal_up / n
-    angle = float(np.arccos(np.clip(want @ _DOWN, -1.0, 1.0)))
-    if angle <= max_tilt_rad:
+    cos_angle = -float(want[2])  # want · down
+    if cos_angle >= math.cos(max_tilt_rad):
         return want
-    side = want - (want @ _DOWN) * _DOWN
-    side /= np.linalg.norm(side)
-    return np.cos(max_tilt_rad) * _DOWN + np.sin(max_tilt_rad) * side
+    side = np.array([want[0], want[1], 0.0])
+    side /= math.sqrt(float(side @ side))
+    return math.cos(max_tilt_rad) * _DOWN + math.sin(max_tilt_rad) * side
 
 
 def _upward_normal(
@@ -90,7 +92,8 @@ def _upward_normal(
     if normals is not None:
         n = normals * np.where(normals[:, 2:3] < 0, -1.0, 1.0)
         m = n.mean(axis=0)
-        return m / np.linalg.norm(m) if np.linalg.norm(m) > 1e-9 else None
+        norm = math.sqrt(float(m @ m))
+        return m / norm if norm > 1e-9 else None
     if len(points) < 3:
         return None
     d = points - points.mean(axis=0)
@@ -138,13 +141,16 @@ def grasp_in_slice(
         n_segment_points: Size of the whole segment, for the score.
         enforce_opening: Drop the slice when its width exceeds the hand's opening.
     """
-    t = points[:, :2] @ axis[:2]
+    # Contiguous (M, 3) @ (3,) products: much faster than on the strided [:, :2] view.
+    axis_h = np.array([axis[0], axis[1], 0.0])
+    closing_h = np.array([closing[0], closing[1], 0.0])
+    t = points @ axis_h
     in_slice = np.abs(t - t_center) <= config.slice_width / 2
     if int(in_slice.sum()) < config.min_slice_points:
         return None
     sp = points[in_slice]
     sn = None if normals is None else normals[in_slice]
-    q = sp[:, :2] @ closing[:2]
+    q = sp @ closing_h
     lo, hi = float(q.min()), float(q.max())
     extent = hi - lo
     width = extent + config.clearance
@@ -155,14 +161,17 @@ def grasp_in_slice(
     if int(near.sum()) < 3:
         near = np.zeros(len(sp), dtype=bool)
         near[np.argsort(np.abs(q - q_mid))[:3]] = True
-    top_z = float(np.quantile(sp[near, 2], 0.9))
+    z_near = sp[near, 2]
+    k = int(0.9 * (len(z_near) - 1))
+    top_z = float(np.partition(z_near, k)[k])  # ~90th percentile, without np.quantile's overhead
     normal_up = _upward_normal(sp[near], None if sn is None else sn[near])
     approach = tilted_approach(normal_up, np.deg2rad(config.max_tilt_deg))
     height = top_z - floor_z if floor_z is not None else np.inf
     depth = min(config.push_depth, max(height, 0.0) / 2)
     surface = np.array([*(t_center * axis[:2] + q_mid * closing[:2]), top_z])
     position = surface + depth * approach
-    if np.min(np.linalg.norm(sp - position, axis=1)) > config.max_surface_distance:
+    d = sp - position
+    if float(np.min(np.einsum("ij,ij->i", d, d))) > config.max_surface_distance**2:
         return None
 
     fit = float(np.clip((config.max_opening - width) / (0.5 * config.max_opening), 0.0, 1.0))
@@ -176,3 +185,196 @@ def grasp_in_slice(
         source=source,
         score=score,
     )
+
+
+def grasps_in_slices(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64] | None,
+    *,
+    t_centers: NDArray[np.float64],
+    axis: NDArray[np.float64],
+    closing: NDArray[np.float64],
+    floor_z: float | None,
+    config: ExtractorConfig,
+    segment: int,
+    source: AffordanceSource,
+    n_segment_points: int,
+) -> list[GraspAffordance]:
+    """:func:`grasp_in_slice` for many slices of one segment at once, in order of ``t_centers``.
+
+    The same grasps as calling :func:`grasp_in_slice` per centre, computed with one pass of
+    grouped numpy reductions instead of ~30 small operations per slice: this runs on every
+    segment of every frame. Overlapping slices (``slice_width`` > centre spacing), missing
+    normals and slices with fewer than three points near their middle take the per-slice path.
+
+    Args:
+        t_centers: (K,) slice positions along ``axis``, m, increasing and evenly spaced.
+        Others: as for :func:`grasp_in_slice`.
+    """
+    centers = np.asarray(t_centers, dtype=np.float64).reshape(-1)
+    K = len(centers)
+
+    def one(tc: float) -> GraspAffordance | None:
+        return grasp_in_slice(
+            points,
+            normals,
+            t_center=tc,
+            axis=axis,
+            closing=closing,
+            floor_z=floor_z,
+            config=config,
+            segment=segment,
+            source=source,
+            n_segment_points=n_segment_points,
+        )
+
+    half = config.slice_width / 2
+    spacing = float(centers[1] - centers[0]) if K > 1 else np.inf
+    if K == 0:
+        return []
+    if normals is None or spacing < config.slice_width or len(points) == 0:
+        return [g for g in (one(float(tc)) for tc in centers) if g is not None]
+
+    axis_h = np.array([axis[0], axis[1], 0.0])
+    closing_h = np.array([closing[0], closing[1], 0.0])
+    t = points @ axis_h
+    k_all = np.zeros(len(points), dtype=np.intp) if K == 1 else np.rint((t - centers[0]) / spacing)
+    k_all = np.clip(k_all, 0, K - 1).astype(np.intp)
+    idx = np.flatnonzero(np.abs(t - centers[k_all]) <= half)
+    ks = k_all[idx]
+    order = np.argsort(ks, kind="stable")
+    idx, ks = idx[order], ks[order]
+    found = grasps_in_groups(
+        points[idx],
+        normals[idx],
+        ks,
+        t_centers=centers,
+        axes_h=np.tile(axis_h, (K, 1)),
+        closings_h=np.tile(closing_h, (K, 1)),
+        floor_z=floor_z,
+        config=config,
+        segments=np.full(K, segment),
+        n_segment_points=np.full(K, n_segment_points),
+        source=source,
+    )
+    out: list[GraspAffordance] = []
+    for k, g in enumerate(found):
+        if g is None and found.fallback[k]:
+            g = one(float(centers[k]))
+        if g is not None:
+            out.append(g)
+    return out
+
+
+class GroupGrasps(list[GraspAffordance | None]):
+    """One entry per group (None where a group gives no grasp); ``fallback[k]`` marks groups
+    the grouped path could not decide (fewer than three points near the middle)."""
+
+    fallback: NDArray[np.bool_]
+
+
+def grasps_in_groups(
+    sp: NDArray[np.float64],
+    sn: NDArray[np.float64],
+    ks: NDArray[np.intp],
+    *,
+    t_centers: NDArray[np.float64],
+    axes_h: NDArray[np.float64],
+    closings_h: NDArray[np.float64],
+    floor_z: float | None,
+    config: ExtractorConfig,
+    segments: NDArray[np.integer],
+    n_segment_points: NDArray[np.integer],
+    source: AffordanceSource,
+) -> GroupGrasps:
+    """The grasp of each of K slices at once, by grouped numpy reductions (see grasp_in_slice).
+
+    Args:
+        sp: (M, 3) points of all slices, m, robot frame, sorted by slice.
+        sn: (M, 3) their unit normals.
+        ks: (M,) slice index of each point, sorted ascending, in [0, K).
+        t_centers: (K,) each slice's position along its axis, m.
+        axes_h: (K, 3) each slice's horizontal unit axis.
+        closings_h: (K, 3) each slice's horizontal unit closing direction.
+        floor_z: Height of the box floor, m, or None.
+        config: Candidate settings.
+        segments: (K,) segment label of each slice.
+        n_segment_points: (K,) size of each slice's segment.
+        source: Extractor name written into the affordances.
+    """
+    K = len(t_centers)
+    result = GroupGrasps([None] * K)
+    result.fallback = np.zeros(K, dtype=bool)
+    counts = np.bincount(ks, minlength=K)
+    valid = counts >= config.min_slice_points
+    if not valid.any():
+        return result
+    half = config.slice_width / 2
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    nonempty = counts > 0
+    qs = np.einsum("ij,ij->i", sp, closings_h[ks])
+    lo = np.full(K, np.inf)
+    hi = np.full(K, -np.inf)
+    lo[nonempty] = np.minimum.reduceat(qs, starts[nonempty])
+    hi[nonempty] = np.maximum.reduceat(qs, starts[nonempty])
+    extent = hi - lo
+    width = extent + config.clearance
+    valid &= width <= config.max_opening
+    q_mid = (lo + hi) / 2
+    thr = np.maximum(half, extent / 4)
+    near = np.abs(qs - q_mid[ks]) <= thr[ks]
+    kn = ks[near]
+    near_count = np.bincount(kn, minlength=K)
+    result.fallback = valid & (near_count < 3)
+    valid &= ~result.fallback
+    # ~90th percentile of the near points' heights per slice: sort by (slice, z), then index.
+    zn = sp[near, 2]
+    zsorted = zn[np.lexsort((zn, kn))]
+    nstarts = np.concatenate([[0], np.cumsum(near_count)[:-1]])
+    has_near = near_count > 0
+    top_z = np.zeros(K)
+    top_z[has_near] = zsorted[nstarts[has_near] + (0.9 * (near_count[has_near] - 1)).astype(int)]
+    # Mean upward normal of the near points per slice, then the tilt-limited approach.
+    nn = sn[near]
+    nn = nn * np.where(nn[:, 2:3] < 0, -1.0, 1.0)
+    sums = np.zeros((K, 3))
+    sums[has_near] = np.add.reduceat(nn, nstarts[has_near], axis=0)
+    mean = sums / np.maximum(near_count, 1)[:, None]
+    norm = np.linalg.norm(mean, axis=1)
+    has_normal = norm > 1e-9
+    up = np.where(has_normal[:, None], mean / np.where(has_normal, norm, 1.0)[:, None], 0.0)
+    approach = np.tile(_DOWN, (K, 1))
+    max_tilt = np.deg2rad(config.max_tilt_deg)
+    if max_tilt > 0:
+        want = -up
+        within = has_normal & (-want[:, 2] >= np.cos(max_tilt))
+        approach[within] = want[within]
+        tilt = has_normal & ~within
+        if tilt.any():
+            side = np.column_stack([want[tilt, 0], want[tilt, 1], np.zeros(int(tilt.sum()))])
+            side /= np.linalg.norm(side, axis=1, keepdims=True)
+            approach[tilt] = np.cos(max_tilt) * _DOWN + np.sin(max_tilt) * side
+    height = top_z - floor_z if floor_z is not None else np.full(K, np.inf)
+    depth = np.minimum(config.push_depth, np.maximum(height, 0.0) / 2)
+    position = t_centers[:, None] * axes_h + q_mid[:, None] * closings_h
+    position[:, 2] = top_z
+    position += depth[:, None] * approach
+    d = sp - position[ks]
+    d2 = np.einsum("ij,ij->i", d, d)
+    dmin2 = np.full(K, np.inf)
+    dmin2[nonempty] = np.minimum.reduceat(d2, starts[nonempty])
+    valid &= dmin2 <= config.max_surface_distance**2
+
+    fit = np.clip((config.max_opening - width) / (0.5 * config.max_opening), 0.0, 1.0)
+    flat = np.where(has_normal, np.clip(up[:, 2], 0.0, 1.0), 0.0)
+    size = np.minimum(1.0, n_segment_points / config.full_score_points)
+    score = 0.4 * fit + 0.3 * flat + 0.3 * size
+    for k in np.flatnonzero(valid):
+        result[k] = GraspAffordance(
+            grasp_frame(position[k], approach[k], canonical_closing(closings_h[k])),
+            width=float(width[k]),
+            segment=int(segments[k]),
+            source=source,
+            score=float(score[k]),
+        )
+    return result

@@ -13,12 +13,14 @@ from affordgrasp.affordances._candidates import (
     check_segment,
     closing_from_principal_axes,
     grasp_in_slice,
+    grasps_in_groups,
+    grasps_in_slices,
     horizontal_unit,
     left_of,
     right_of,
 )
 from affordgrasp.affordances._config import ExtractorConfig
-from affordgrasp.affordances._geometry import oriented_bounding_box, pca
+from affordgrasp.affordances._geometry import OrientedBox, oriented_bounding_box, pca
 from affordgrasp.affordances._types import GraspAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
@@ -101,6 +103,18 @@ def get_extractor(name: str, config: ExtractorConfig | None = None) -> Affordanc
     return factory(config if config is not None else ExtractorConfig())
 
 
+# One-entry cache: every extractor of a segment asks for the same OOBB of the same array.
+_OBB_CACHE: list[tuple[NDArray[np.float64], OrientedBox]] = []
+
+
+def _segment_obb(p: NDArray[np.float64]) -> OrientedBox:
+    if _OBB_CACHE and _OBB_CACHE[0][0] is p:
+        return _OBB_CACHE[0][1]
+    obb = oriented_bounding_box(p)
+    _OBB_CACHE[:] = [(p, obb)]  # holding p keeps its id from being reused
+    return obb
+
+
 def _too_small(n_points: int, horizontal_size: float, config: ExtractorConfig) -> bool:
     return n_points < config.min_points or horizontal_size < config.min_size
 
@@ -136,7 +150,7 @@ class OobbExtractor:
         if len(p) == 0:
             return []
         cfg = self.config
-        obb = oriented_bounding_box(p)
+        obb = _segment_obb(p)
         i0, i1 = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]  # sorted by extent, descending
         if _too_small(len(p), float(obb.extent[i0]), cfg):
             return []
@@ -146,29 +160,24 @@ class OobbExtractor:
         axis = horizontal_unit(obb.R[:, pick])
         assert axis is not None  # a horizontal OOBB axis
         closing = left_of(axis)
-        t = p[:, :2] @ axis[:2]
+        t = p @ np.array([axis[0], axis[1], 0.0])
         t_lo, t_hi = float(t.min()), float(t.max())
         length = t_hi - t_lo
         margin = min(cfg.end_margin, length / 2)
         count = 1 + int(np.floor((length - 2 * margin) / cfg.interval + 1e-9))
         centers = (t_lo + t_hi) / 2 + (np.arange(count) - (count - 1) / 2) * cfg.interval
-        out = []
-        for tc in centers:
-            g = grasp_in_slice(
-                p,
-                n,
-                t_center=float(tc),
-                axis=axis,
-                closing=closing,
-                floor_z=box.floor_z,
-                config=cfg,
-                segment=segment,
-                source="oobb",
-                n_segment_points=len(p),
-            )
-            if g is not None:
-                out.append(g)
-        return out
+        return grasps_in_slices(
+            p,
+            n,
+            t_centers=centers,
+            axis=axis,
+            closing=closing,
+            floor_z=box.floor_z,
+            config=cfg,
+            segment=segment,
+            source="oobb",
+            n_segment_points=len(p),
+        )
 
 
 @register_extractor("pca")
@@ -196,7 +205,7 @@ class PcaExtractor:
         p, n = check_segment(points_robot, normals, "pca extractor")
         if len(p) < self.config.min_points:
             return []
-        obb = oriented_bounding_box(p)
+        obb = _segment_obb(p)
         if _too_small(len(p), float(obb.extent[np.abs(obb.R[2]) < 0.5].max()), self.config):
             return []
         axes = pca(p)
@@ -205,7 +214,7 @@ class PcaExtractor:
         g = grasp_in_slice(
             p,
             n,
-            t_center=float(axes.mean[:2] @ axis[:2]),
+            t_center=float(axes.mean @ np.array([axis[0], axis[1], 0.0])),
             axis=axis,
             closing=closing,
             floor_z=box.floor_z,
@@ -215,6 +224,138 @@ class PcaExtractor:
             n_segment_points=len(p),
         )
         return [] if g is None else [g]
+
+
+def _builtin_batch(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    segments: list[tuple[int, NDArray[np.intp]]],
+    chosen: Sequence[OobbExtractor | PcaExtractor],
+    *,
+    box: BoxSpec,
+    rng: np.random.Generator,
+) -> list[GraspAffordance]:
+    """The built-in extractors over all segments at once: the same candidates, in the same
+    order and with the same random draws as calling each extractor per segment, but with the
+    slices of every segment reduced together (see ``grasps_in_groups``)."""
+    cfg = chosen[0].config
+    half = cfg.slice_width / 2
+    # Per group (one slice of one segment for one extractor): its members and its geometry.
+    member_idx: list[NDArray[np.intp]] = []
+    member_group: list[NDArray[np.intp]] = []
+    g_t: list[float] = []
+    g_axis: list[NDArray[np.float64]] = []
+    g_closing: list[NDArray[np.float64]] = []
+    g_segment: list[int] = []
+    g_npts: list[int] = []
+    g_source: list[str] = []
+    g_order: list[tuple[int, int, int]] = []  # (segment position, extractor position, slice)
+
+    def add_group(idx: NDArray[np.intp], tc: float, axis_h: NDArray[np.float64],
+                  closing_h: NDArray[np.float64], label: int, n: int, source: str,
+                  order: tuple[int, int, int]) -> None:  # fmt: skip
+        member_idx.append(idx)
+        member_group.append(np.full(len(idx), len(g_t), dtype=np.intp))
+        g_t.append(tc)
+        g_axis.append(axis_h)
+        g_closing.append(closing_h)
+        g_segment.append(label)
+        g_npts.append(n)
+        g_source.append(source)
+        g_order.append(order)
+
+    for si, (label, idx) in enumerate(segments):
+        p = points[idx]
+        obb = _segment_obb(p)
+        horizontal = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]
+        longest = float(obb.extent[horizontal].max())
+        if _too_small(len(p), longest, cfg):
+            continue
+        for ei, e in enumerate(chosen):
+            if isinstance(e, OobbExtractor):
+                i0, i1 = horizontal
+                pick = i0
+                if obb.extent[i0] - obb.extent[i1] <= cfg.equal_axes_tolerance * obb.extent[i0]:
+                    pick = (i0, i1)[int(rng.integers(2))]
+                axis = horizontal_unit(obb.R[:, pick])
+                assert axis is not None
+                closing = left_of(axis)
+                t = p @ axis
+                t_lo, t_hi = float(t.min()), float(t.max())
+                length = t_hi - t_lo
+                margin = min(cfg.end_margin, length / 2)
+                count = 1 + int(np.floor((length - 2 * margin) / cfg.interval + 1e-9))
+                centers = (t_lo + t_hi) / 2 + (np.arange(count) - (count - 1) / 2) * cfg.interval
+                if count > 1 and cfg.interval < cfg.slice_width:  # overlapping slices
+                    for k, tc in enumerate(centers):
+                        sel = idx[np.abs(t - tc) <= half]
+                        add_group(sel, float(tc), axis, closing, label, len(p), "oobb", (si, ei, k))
+                    continue
+                k_of = np.zeros(len(p), dtype=np.intp)
+                if count > 1:
+                    k_of = np.clip(np.rint((t - centers[0]) / cfg.interval), 0, count - 1).astype(
+                        np.intp
+                    )
+                inside = np.abs(t - centers[k_of]) <= half
+                sel_idx, sel_k = idx[inside], k_of[inside]
+                order = np.argsort(sel_k, kind="stable")
+                sel_idx, sel_k = sel_idx[order], sel_k[order]
+                bounds = np.searchsorted(sel_k, np.arange(count + 1))
+                for k in range(count):
+                    add_group(sel_idx[bounds[k] : bounds[k + 1]], float(centers[k]), axis,
+                              closing, label, len(p), "oobb", (si, ei, k))  # fmt: skip
+            else:
+                axes = pca(p)
+                closing = closing_from_principal_axes(axes.axes[:, 0], axes.axes[:, 1])
+                axis = right_of(closing)
+                tc = float(axes.mean @ axis)
+                sel = idx[np.abs(p @ axis - tc) <= half]
+                add_group(sel, tc, axis, closing, label, len(p), "pca", (si, ei, 0))
+    if not g_t:
+        return []
+    all_idx = np.concatenate(member_idx)
+    all_group = np.concatenate(member_group)
+    found: list[GraspAffordance | None] = [None] * len(g_t)
+    for source in ("oobb", "pca"):
+        groups = np.array([k for k, src in enumerate(g_source) if src == source], dtype=np.intp)
+        if not len(groups):
+            continue
+        local = np.full(len(g_t), -1, dtype=np.intp)
+        local[groups] = np.arange(len(groups))
+        keep = local[all_group] >= 0
+        gi, mi = local[all_group[keep]], all_idx[keep]
+        res = grasps_in_groups(
+            points[mi],
+            normals[mi],
+            gi,
+            t_centers=np.array(g_t)[groups],
+            axes_h=np.array(g_axis)[groups],
+            closings_h=np.array(g_closing)[groups],
+            floor_z=box.floor_z,
+            config=cfg,
+            segments=np.array(g_segment)[groups],
+            n_segment_points=np.array(g_npts)[groups],
+            source=source,  # type: ignore[arg-type]
+        )
+        for j, k in enumerate(groups):
+            g = res[j]
+            if g is None and res.fallback[j]:
+                seg_idx = dict(segments)[g_segment[k]]
+                g = grasp_in_slice(
+                    points[seg_idx],
+                    normals[seg_idx],
+                    t_center=g_t[k],
+                    axis=g_axis[k],
+                    closing=g_closing[k],
+                    floor_z=box.floor_z,
+                    config=cfg,
+                    segment=g_segment[k],
+                    source=source,  # type: ignore[arg-type]
+                    n_segment_points=g_npts[k],
+                )
+            found[k] = g
+    ranked = sorted(range(len(g_t)), key=lambda k: g_order[k])
+    return [g for k in ranked if (g := found[k]) is not None]
 
 
 def extract_affordances(
@@ -249,10 +390,19 @@ def extract_affordances(
             f"segmentation is inconsistent: {len(points)} points, "
             f"{len(segmentation.labels)} labels, normals of shape {normals.shape}"
         )
+    segments = [
+        (label, idx)
+        for label, idx in enumerate(segmentation.segment_indices())
+        if len(idx) >= cfg.min_points
+    ]
     out: list[GraspAffordance] = []
-    for label, idx in enumerate(segmentation.segment_indices()):
-        if len(idx) < cfg.min_points:
-            continue
-        for e in chosen:
-            out.extend(e.extract(points[idx], normals[idx], label, box=box, rng=rng))
+    builtin = all(type(e) in (OobbExtractor, PcaExtractor) for e in chosen)
+    if builtin and len({e.config for e in chosen}) == 1:  # type: ignore[attr-defined]
+        out = _builtin_batch(points, normals, segments, chosen, box=box, rng=rng)  # type: ignore[arg-type]
+    else:
+        for label, idx in segments:
+            p_seg, n_seg = points[idx], normals[idx]
+            for e in chosen:
+                out.extend(e.extract(p_seg, n_seg, label, box=box, rng=rng))
+    _OBB_CACHE.clear()
     return [g.with_(id=i) for i, g in enumerate(out)]

@@ -82,7 +82,8 @@ def _canonical_sign(axes: NDArray[np.float64]) -> NDArray[np.float64]:
     for i in range(2):
         if out[np.argmax(np.abs(out[:, i])), i] < 0:
             out[:, i] = -out[:, i]
-    out[:, 2] = np.cross(out[:, 0], out[:, 1])
+    a, b = out[:, 0], out[:, 1]
+    out[:, 2] = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
     return out
 
 
@@ -125,13 +126,13 @@ def _min_area_rectangle(xy: NDArray[np.float64]) -> NDArray[np.float64]:
         _, _, vt = np.linalg.svd(d, full_matrices=False)
         u = vt[0] if np.linalg.norm(d) > 0 else np.array([1.0, 0.0])
         return u / np.linalg.norm(u)
-    edges = np.roll(hull, -1, axis=0) - hull
+    edges = np.concatenate([hull[1:], hull[:1]]) - hull
     lengths = np.linalg.norm(edges, axis=1)
     dirs = edges[lengths > 0] / lengths[lengths > 0, None]
     normals = np.stack([-dirs[:, 1], dirs[:, 0]], axis=1)
     proj_u = hull @ dirs.T  # (hull vertices, candidate directions)
     proj_v = hull @ normals.T
-    area = np.ptp(proj_u, axis=0) * np.ptp(proj_v, axis=0)
+    area = (proj_u.max(axis=0) - proj_u.min(axis=0)) * (proj_v.max(axis=0) - proj_v.min(axis=0))
     # Among (numerically) equal areas take the direction with the smallest angle in [0, pi/2),
     # so the answer does not depend on where qhull starts the hull.
     best = np.flatnonzero(area <= area.min() * (1 + 1e-9) + 1e-18)

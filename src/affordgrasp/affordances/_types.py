@@ -91,6 +91,13 @@ class GraspAffordance:
         )
 
 
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    # np.cross costs ~15 µs of overhead for two 3-vectors; this runs per candidate.
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def grasp_frame(
     position: NDArray[np.floating], approach: NDArray[np.floating], closing: NDArray[np.floating]
 ) -> SE3:
@@ -98,13 +105,14 @@ def grasp_frame(
 
     ``closing`` is made orthogonal to ``approach`` (Gram-Schmidt); both are normalised.
     """
-    z = np.asarray(approach, float)
-    z = z / np.linalg.norm(z)
-    x = np.asarray(closing, float) - np.dot(closing, z) * z
-    nx = np.linalg.norm(x)
+    z = np.asarray(approach, dtype=np.float64)
+    z = z / np.sqrt(z @ z)
+    c = np.asarray(closing, dtype=np.float64)
+    x = c - (c @ z) * z
+    nx = float(np.sqrt(x @ x))
     if nx < 1e-9:  # closing parallel to approach: pick any orthogonal direction
-        x = np.cross(z, [1.0, 0, 0] if abs(z[0]) < 0.9 else [0, 1.0, 0])
-        nx = np.linalg.norm(x)
+        x = _cross(z, np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0]))
+        nx = float(np.sqrt(x @ x))
     x = x / nx
-    y = np.cross(z, x)
+    y = _cross(z, x)
     return SE3.from_rotation_and_translation(np.stack([x, y, z], axis=1), position)

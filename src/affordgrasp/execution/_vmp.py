@@ -44,7 +44,7 @@ class VMPConfig:
 
 def _quintic(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
     """Minimum-jerk basis on s in [0, 1]: the four Hermite blends for p0, p1, v0, v1 (acc 0)."""
-    s2, s3, s4, s5 = s**2, s**3, s**4, s**5
+    s3, s4, s5 = s**3, s**4, s**5
     b_p1 = 10 * s3 - 15 * s4 + 6 * s5
     b_p0 = 1 - b_p1
     b_v0 = s - 6 * s3 + 8 * s4 - 3 * s5
@@ -173,7 +173,9 @@ class VMP:
         """
         if n_samples < 2:
             raise InputError(f"n_samples must be >= 2, got {n_samples}")
-        return self.at(np.linspace(1.0, 0.0, n_samples), start=start, goal=goal, via_points=via_points)
+        return self.at(
+            np.linspace(1.0, 0.0, n_samples), start=start, goal=goal, via_points=via_points
+        )
 
     def at(
         self,

@@ -50,7 +50,7 @@ class BoxSpec:
         return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
     def to_box_frame(self, points_robot: ArrayLike) -> NDArray[np.float64]:
-        """Points (N, 3), robot frame -> box frame (origin at the inner centre, axes along the box)."""
+        """Points (N, 3), robot frame -> box frame (origin at the inner centre, box axes)."""
         p = np.asarray(points_robot, dtype=np.float64) - np.asarray(self.center)
         out: NDArray[np.float64] = p @ self.R_robot_box()
         return out

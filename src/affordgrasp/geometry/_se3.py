@@ -69,9 +69,7 @@ class SE3:
     ``T_a_b.apply(points_b)`` gives the points in frame ``a``.
     """
 
-    wxyz_xyz: NDArray[np.float64] = field(
-        default_factory=lambda: np.array([1.0, 0, 0, 0, 0, 0, 0])
-    )
+    wxyz_xyz: NDArray[np.float64] = field(default_factory=lambda: np.array([1.0, 0, 0, 0, 0, 0, 0]))
 
     def __post_init__(self) -> None:
         v = np.asarray(self.wxyz_xyz, dtype=np.float64).reshape(-1)

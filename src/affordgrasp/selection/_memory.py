@@ -48,7 +48,7 @@ class FailureMemory:
         return self.failures[-k:] if k > 0 else []
 
     def distance_to_recent(self, position: ArrayLike, k: int = 3) -> float:
-        """Distance, m, from ``position`` (3,) to the nearest of the last ``k`` failures (inf if none)."""
+        """Distance, m, from ``position`` (3,) to the nearest of the last ``k`` failures, or inf."""
         rec = self.recent(k)
         if not rec:
             return float("inf")

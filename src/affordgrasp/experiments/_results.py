@@ -1,0 +1,77 @@
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class GraspRecord:
+    """One grasp execution of an episode, as the referee judged it.
+
+    Attributes:
+        index: 0-based attempt number in the episode.
+        affordance: The executed affordance (``GraspAffordance.to_dict``).
+        arm: "right" or "left".
+        success: The referee's verdict: the object ended up in the target box.
+        reason: Failure reason (see ``FAILURE_REASONS``), None on success.
+        objects_placed: Names of objects that arrived in the target box.
+        phase_reached: Last phase of the execution state machine that was entered.
+        sim_time_s: Simulated time at the end of the execution, s.
+        duration_s: Simulated duration of the execution, s.
+    """
+
+    index: int
+    affordance: dict[str, Any]
+    arm: str
+    success: bool
+    reason: str | None
+    objects_placed: tuple[str, ...]
+    phase_reached: str
+    sim_time_s: float
+    duration_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["outcome"] = "success" if self.success else "failure"
+        d["objects_placed"] = list(self.objects_placed)
+        return d
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One episode of the paper's protocol: clear a box of its objects.
+
+    Attributes mirror RESULT.json; ``canceled`` is None when the box was cleared, else why the
+    episode stopped (10 failed grasps, 10 min of simulated time, no reachable affordance).
+    """
+
+    mode: str
+    seed: int
+    policy: str
+    objects_total: int
+    objects_cleared: int
+    grasp_executions: int
+    successful_grasps: int
+    failed_grasps: int
+    sim_time_s: float
+    wall_time_s: float
+    canceled: str | None
+    grasps: list[GraspRecord] = field(default_factory=list)
+    objects: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "mode": self.mode,
+            "seed": self.seed,
+            "policy": self.policy,
+            "objects_total": self.objects_total,
+            "objects_cleared": self.objects_cleared,
+            "grasp_executions": self.grasp_executions,
+            "successful_grasps": self.successful_grasps,
+            "failed_grasps": self.failed_grasps,
+            "sim_time_s": round(self.sim_time_s, 3),
+            "wall_time_s": round(self.wall_time_s, 3),
+            "canceled": self.canceled,
+            "grasps": [g.to_dict() for g in self.grasps],
+            "objects": self.objects,
+        }

@@ -1,0 +1,96 @@
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class RadiusGraph:
+    """Every pair of points closer than ``radius``: the one neighbour structure of step I.
+
+    Built once per cloud from one kd-tree; outlier removal, normals, Euclidean clustering and
+    region growing all read it, so no stage queries the tree again.
+
+    Attributes:
+        n: Number of points (nodes).
+        radius: Pair distance bound, m.
+        i: (E,) intp first point of each pair, sorted ascending.
+        j: (E,) intp second point of each pair (``i < j``; each pair appears once).
+    """
+
+    n: int
+    radius: float
+    i: NDArray[np.intp]
+    j: NDArray[np.intp]
+
+    @classmethod
+    def build(cls, points: NDArray[np.floating], radius: float) -> RadiusGraph:
+        """All pairs of ``points`` (N, 3) within ``radius`` m."""
+        n = len(points)
+        if n < 2:
+            empty = np.zeros(0, dtype=np.intp)
+            return cls(n, float(radius), empty, empty)
+        tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+        pairs = tree.query_pairs(radius, output_type="ndarray").astype(np.int64, copy=False)
+        if n < 2**31:  # sorting one packed key is several times faster than argsort and gather
+            key = np.sort((pairs[:, 0] << 32) | pairs[:, 1])
+            i, j = key >> 32, key & 0xFFFFFFFF
+        else:
+            order = np.argsort(pairs[:, 0])
+            i, j = pairs[order, 0], pairs[order, 1]
+        return cls(n, float(radius), i.astype(np.intp), j.astype(np.intp))
+
+    @cached_property
+    def _indptr(self) -> NDArray[np.intp]:
+        return self._row_pointers(self.i)
+
+    def _row_pointers(self, rows: NDArray[np.intp]) -> NDArray[np.intp]:
+        indptr = np.zeros(self.n + 1, dtype=np.intp)
+        np.cumsum(np.bincount(rows, minlength=self.n), out=indptr[1:])
+        return indptr
+
+    def degree(self) -> NDArray[np.int64]:
+        """(N,) number of neighbours of each point (the point itself not counted)."""
+        deg: NDArray[np.int64] = np.bincount(self.i, minlength=self.n) + np.bincount(
+            self.j, minlength=self.n
+        )
+        return deg
+
+    def subgraph(self, keep: NDArray[np.bool_]) -> RadiusGraph:
+        """The graph on the points where ``keep`` (N,) is true, renumbered in order."""
+        new_index = np.cumsum(keep) - 1
+        e = keep[self.i] & keep[self.j]  # renumbering keeps the row order
+        return RadiusGraph(int(keep.sum()), self.radius, new_index[self.i[e]], new_index[self.j[e]])
+
+    def adjacency(self, edges: NDArray[np.bool_] | None = None) -> csr_matrix:
+        """(N, N) sparse matrix with a 1 per pair (upper triangle), optionally only ``edges``."""
+        if edges is None:
+            i, j, indptr = self.i, self.j, self._indptr
+        else:
+            i, j = self.i[edges], self.j[edges]
+            indptr = self._row_pointers(i)
+        return csr_matrix((np.ones(len(j)), j, indptr), shape=(self.n, self.n))
+
+    def neighbourhood_sum(self, values: NDArray[np.float64], rings: int) -> NDArray[np.float64]:
+        """Sum of ``values`` (N, C) over each point's ``rings``-ring (itself included).
+
+        With more than one ring, points are weighted by the number of paths that reach them,
+        which gives a smooth kernel of radius about ``rings * radius``.
+        """
+        A = self.adjacency()
+        At = A.T  # the same arrays read as CSC: no conversion
+        out = values
+        for _ in range(rings):
+            out = out + A @ out + At @ out
+        return out
+
+    def components(self, edges: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:
+        """(N,) connected-component label of each point over all (or the given) edges."""
+        _, lab = connected_components(self.adjacency(edges), directed=False)
+        return lab.astype(np.int64)
