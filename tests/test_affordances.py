@@ -644,3 +644,30 @@ def test_manual_mode_needs_a_robot_frame_cloud_with_pixels(rendered_pipe):
         manual_affordance(no_pixels, r.line_along)
     with pytest.raises(InputError, match="line_width_px"):
         manual_affordance(r.cloud_robot, r.line_along, line_width_px=0)
+
+
+def test_batched_builtin_extractors_match_per_segment_extraction():
+    """The batched path of the built-in extractors gives exactly the per-segment candidates."""
+    from affordgrasp.affordances import OobbExtractor, PcaExtractor
+    from affordgrasp.perception import segment_frame
+    from affordgrasp.testing import cluttered_box_scene, frame_to_cloud, kinect_noise, render
+
+    class LoopOobb(OobbExtractor):  # a subclass is not batched: extracted segment by segment
+        pass
+
+    class LoopPca(PcaExtractor):
+        pass
+
+    sc = cluttered_box_scene(5)
+    frame = render(sc.primitives, sc.intrinsics, sc.T_robot_camera)
+    noisy = frame.with_depth(kinect_noise(frame.depth, np.random.default_rng(5)))
+    seg = segment_frame(frame_to_cloud(noisy, sc.intrinsics), sc.T_robot_camera, sc.box)
+    batched = extract_affordances(seg, box=sc.box, rng=np.random.default_rng(1))
+    looped = extract_affordances(
+        seg, box=sc.box, extractors=[LoopOobb(), LoopPca()], rng=np.random.default_rng(1)
+    )
+    assert len(batched) > 5
+    assert [(a.segment, a.source) for a in batched] == [(a.segment, a.source) for a in looped]
+    for a, b in zip(batched, looped, strict=True):
+        np.testing.assert_allclose(a.T_robot_grasp.wxyz_xyz, b.T_robot_grasp.wxyz_xyz, atol=1e-9)
+        assert a.width == pytest.approx(b.width) and a.score == pytest.approx(b.score)

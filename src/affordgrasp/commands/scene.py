@@ -54,7 +54,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--kinds", nargs="+", metavar="KIND", help="generated kinds to draw from (default: all)"
     )
     p.add_argument("--frames", type=int, default=10, help="noisy frames to write (default 10)")
-    p.add_argument("--robot", action="store_true", help="put ARMAR-6 in the cell (slower)")
+    p.add_argument(
+        "--no-robot",
+        dest="robot",
+        action="store_false",
+        help="leave ARMAR-6 out and use a stand-in head camera at its camera pose (faster)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
     p.add_argument("--picture", metavar="PATH", help="PNG overview of the cell")

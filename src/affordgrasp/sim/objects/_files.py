@@ -166,31 +166,60 @@ def _collision_parts(
             )
         return [Part("mesh", mesh=MeshData(np.asarray(hull.vertices)))], volume, notes
     try:
-        import coacd
+        import coacd  # noqa: F401  (availability check; used in _cached_decomposition)
     except ImportError:
         notes.append(
             "coacd is not installed: collision shape is the convex hull, which fills concave "
             f"parts (mesh is {solidity:.0%} of its hull); pip install coacd to decompose"
         )
         return [Part("mesh", mesh=MeshData(np.asarray(hull.vertices)))], volume, notes
+    hulls = _cached_decomposition(vertices, faces, max_hulls=max_hulls, seed=seed)
+    parts = [
+        Part("mesh", mesh=MeshData(v)) for v in hulls if len(v) >= 4 and _spans_3d(np.asarray(v))
+    ]
+    if not parts:
+        raise ObjectFileError(path, "convex decomposition produced no solid part")
+    notes.append(f"decomposed into {len(parts)} convex parts by CoACD (seed {seed})")
+    return parts, volume, notes
+
+
+def _cached_decomposition(
+    vertices: NDArray[np.float64], faces: NDArray[np.int32], *, max_hulls: int, seed: int
+) -> list[NDArray[np.float64]]:
+    """CoACD's convex parts of a mesh, cached on disk: decomposing takes seconds, and the same
+    user meshes come back in every scene of a campaign."""
+    import hashlib
+
+    import coacd
+
+    from affordgrasp.sim.robot._urdf import cache_dir
+
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    settings = f"coacd-{getattr(coacd, '__version__', '?')}-t0.05-h{max_hulls}-v64-s{seed}"
+    key = hashlib.sha256(v.tobytes() + f.tobytes() + settings.encode()).hexdigest()[:32]
+    path = cache_dir() / "decompositions" / f"{key}.npz"
+    if path.exists():
+        try:
+            with np.load(path) as z:
+                return [z[k] for k in sorted(z.files, key=int)]
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged cache entry is recomputed and rewritten
     coacd.set_log_level("error")
     pieces = coacd.run_coacd(
-        coacd.Mesh(vertices, faces),
+        coacd.Mesh(v, f),
         threshold=0.05,
         max_convex_hull=max_hulls,
         max_ch_vertex=64,
         decimate=True,
         seed=seed,
     )
-    parts = [
-        Part("mesh", mesh=MeshData(np.asarray(v, dtype=np.float64)))
-        for v, _ in pieces
-        if len(v) >= 4 and _spans_3d(np.asarray(v))
-    ]
-    if not parts:
-        raise ObjectFileError(path, "convex decomposition produced no solid part")
-    notes.append(f"decomposed into {len(parts)} convex parts by CoACD (seed {seed})")
-    return parts, volume, notes
+    hulls = [np.asarray(pv, dtype=np.float64) for pv, _ in pieces]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **{str(i): h for i, h in enumerate(hulls)})
+    os.replace(tmp, path)
+    return hulls
 
 
 def _spans_3d(v: NDArray[np.float64]) -> bool:
