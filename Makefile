@@ -40,6 +40,7 @@ bench-install: install
 
 bench: bench-install
 	$(BIN)/python bench/bench_pipeline.py
+	$(BIN)/python bench/bench_cell.py
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache .mypy_cache .ruff_cache

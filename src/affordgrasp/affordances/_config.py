@@ -29,6 +29,8 @@ class ExtractorConfig:
         max_surface_distance: A candidate whose centre ends up farther than this from every
             point of its slice is dropped, m.
         full_score_points: Segments with at least this many points get the full size score.
+        ridge_band: Height of the top band of a segment too wide for the hand in every slice
+            (a leaning plate, a wide canal): the band's ridge is grasped instead, m; 0 disables.
     """
 
     interval: float = 0.035
@@ -44,6 +46,7 @@ class ExtractorConfig:
     push_depth: float = 0.01
     max_surface_distance: float = 0.02
     full_score_points: int = 200
+    ridge_band: float = 0.02
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -54,7 +57,7 @@ class ExtractorConfig:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise InputError(f"ExtractorConfig.{name} must be > 0 m, got {getattr(self, name)}")
-        for name in ("end_margin", "clearance", "min_size", "push_depth"):
+        for name in ("end_margin", "clearance", "min_size", "push_depth", "ridge_band"):
             if getattr(self, name) < 0:
                 raise InputError(
                     f"ExtractorConfig.{name} must be >= 0 m, got {getattr(self, name)}"

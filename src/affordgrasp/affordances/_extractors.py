@@ -21,7 +21,7 @@ from affordgrasp.affordances._candidates import (
 )
 from affordgrasp.affordances._config import ExtractorConfig
 from affordgrasp.affordances._geometry import OrientedBox, oriented_bounding_box, pca
-from affordgrasp.affordances._types import GraspAffordance
+from affordgrasp.affordances._types import AffordanceSource, GraspAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
 
@@ -115,6 +115,59 @@ def _segment_obb(p: NDArray[np.float64]) -> OrientedBox:
     return obb
 
 
+def _candidate_centers(t: NDArray[np.float64], config: ExtractorConfig) -> NDArray[np.float64]:
+    """Candidate positions along an axis: ``interval`` apart, centred on the points' span."""
+    t_lo, t_hi = float(t.min()), float(t.max())
+    length = t_hi - t_lo
+    margin = min(config.end_margin, length / 2)
+    count = 1 + int(np.floor((length - 2 * margin) / config.interval + 1e-9))
+    out: NDArray[np.float64] = (t_lo + t_hi) / 2 + (
+        np.arange(count) - (count - 1) / 2
+    ) * config.interval
+    return out
+
+
+def ridge_grasps(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    segment: int,
+    *,
+    floor_z: float | None,
+    config: ExtractorConfig,
+) -> list[GraspAffordance]:
+    """Grasps across the top ridge of a segment that is too wide for the hand in every slice.
+
+    A plate leaning against the wall or on other objects, or a wide canal, cannot be grasped
+    across its OOBB, but its highest band (``ridge_band`` below its top) often is narrow: the
+    upper edge of the plate. Candidates lie along that band's long axis, closing across it.
+    """
+    if config.ridge_band <= 0 or len(points) < config.min_points:
+        return []
+    band = points[:, 2] >= points[:, 2].max() - config.ridge_band
+    pb, nb = points[band], normals[band]
+    if len(pb) < 2 * config.min_slice_points:
+        return []
+    obb = oriented_bounding_box(pb)
+    i0, i1 = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]
+    if obb.extent[i1] + config.clearance > config.max_opening:
+        return []
+    axis = horizontal_unit(obb.R[:, i0])
+    if axis is None:
+        return []
+    return grasps_in_slices(
+        pb,
+        nb,
+        t_centers=_candidate_centers(pb @ axis, config),
+        axis=axis,
+        closing=left_of(axis),
+        floor_z=floor_z,
+        config=config,
+        segment=segment,
+        source="ridge",
+        n_segment_points=len(points),
+    )
+
+
 def _too_small(n_points: int, horizontal_size: float, config: ExtractorConfig) -> bool:
     return n_points < config.min_points or horizontal_size < config.min_size
 
@@ -166,10 +219,10 @@ class OobbExtractor:
         margin = min(cfg.end_margin, length / 2)
         count = 1 + int(np.floor((length - 2 * margin) / cfg.interval + 1e-9))
         centers = (t_lo + t_hi) / 2 + (np.arange(count) - (count - 1) / 2) * cfg.interval
-        return grasps_in_slices(
+        out = grasps_in_slices(
             p,
             n,
-            t_centers=centers,
+            t_centers=np.asarray(centers, dtype=np.float64),
             axis=axis,
             closing=closing,
             floor_z=box.floor_z,
@@ -178,6 +231,7 @@ class OobbExtractor:
             source="oobb",
             n_segment_points=len(p),
         )
+        return out if out else ridge_grasps(p, n, segment, floor_z=box.floor_z, config=cfg)
 
 
 @register_extractor("pca")
@@ -316,7 +370,8 @@ def _builtin_batch(
     all_idx = np.concatenate(member_idx)
     all_group = np.concatenate(member_group)
     found: list[GraspAffordance | None] = [None] * len(g_t)
-    for source in ("oobb", "pca"):
+    sources: tuple[AffordanceSource, ...] = ("oobb", "pca")
+    for source in sources:
         groups = np.array([k for k, src in enumerate(g_source) if src == source], dtype=np.intp)
         if not len(groups):
             continue
@@ -335,7 +390,7 @@ def _builtin_batch(
             config=cfg,
             segments=np.array(g_segment)[groups],
             n_segment_points=np.array(g_npts)[groups],
-            source=source,  # type: ignore[arg-type]
+            source=source,
         )
         for j, k in enumerate(groups):
             g = res[j]
@@ -350,12 +405,37 @@ def _builtin_batch(
                     floor_z=box.floor_z,
                     config=cfg,
                     segment=g_segment[k],
-                    source=source,  # type: ignore[arg-type]
+                    source=source,
                     n_segment_points=g_npts[k],
                 )
             found[k] = g
+    # Segments too wide for the hand in every OOBB slice get their top ridge instead, as in
+    # OobbExtractor.extract; the ridges go after the segment's other candidates.
+    ridges: dict[int, list[GraspAffordance]] = {}
+    oobb_pos = next((ei for ei, e in enumerate(chosen) if isinstance(e, OobbExtractor)), None)
+    if oobb_pos is not None:
+        got: dict[int, bool] = {}
+        for k, (si, ei, _) in enumerate(g_order):
+            if ei == oobb_pos:
+                got[si] = got.get(si, False) or found[k] is not None
+        for si, ok in got.items():
+            if not ok:
+                label, idx = segments[si]
+                ridges[si] = ridge_grasps(
+                    points[idx], normals[idx], label, floor_z=box.floor_z, config=cfg
+                )
     ranked = sorted(range(len(g_t)), key=lambda k: g_order[k])
-    return [g for k in ranked if (g := found[k]) is not None]
+    out: list[GraspAffordance] = []
+    for pos, k in enumerate(ranked):
+        g = found[k]
+        if g is not None:
+            out.append(g)
+        si, ei, _ = g_order[k]
+        if ei == oobb_pos and si in ridges:
+            last_of_extractor = pos + 1 == len(ranked) or g_order[ranked[pos + 1]][:2] != (si, ei)
+            if last_of_extractor:
+                out.extend(ridges.pop(si))
+    return out
 
 
 def extract_affordances(

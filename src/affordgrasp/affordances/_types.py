@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 
 from affordgrasp.geometry import SE3
 
-AffordanceSource = Literal["oobb", "pca", "manual", "filtered"]
+AffordanceSource = Literal["oobb", "ridge", "pca", "manual", "filtered"]
 
 
 @dataclass(frozen=True)

@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     objects = []
     for i, f in enumerate(args.objects):
         _say(f"loading {f}")
-        obj = load_object(f, scale=args.scale, seed=args.seed)
+        obj = load_object(f, scale=args.scale)  # decomposition seed fixed: cacheable per mesh
         obj = obj.renamed(f"user{i}_{obj.name}")
         for note in obj.notes:
             _say(f"  {obj.name}: {note}")

@@ -202,7 +202,7 @@ def _cached_decomposition(
     if path.exists():
         try:
             with np.load(path) as z:
-                return [z[k] for k in sorted(z.files, key=int)]
+                return [z[k] for k in sorted(z.files, key=lambda k: int(k.split("_")[1]))]
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache entry is recomputed and rewritten
     coacd.set_log_level("error")
@@ -217,7 +217,7 @@ def _cached_decomposition(
     hulls = [np.asarray(pv, dtype=np.float64) for pv, _ in pieces]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **{str(i): h for i, h in enumerate(hulls)})
+    np.savez(tmp, *hulls)
     os.replace(tmp, path)
     return hulls
 
