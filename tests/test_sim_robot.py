@@ -212,8 +212,18 @@ class Rig:
             mujoco.mj_step(self.model, self.data)
 
 
-def _rig(side: str = "right", obj: str | None = None, tcp_z: float = 0.2) -> Rig:
+def _rig(
+    side: str = "right", obj: str | None = None, tcp_z: float = 0.2, *, in_box: bool = False
+) -> Rig:
     spec = robot.floating_hand_spec(side=side)
+    if in_box:  # the source box's inner size around the pipe: 0.40 x 0.56 x 0.22 m, 1 cm walls
+        for pos, half in (
+            ([0.205, 0, 0.11], [0.005, 0.29, 0.11]),
+            ([-0.205, 0, 0.11], [0.005, 0.29, 0.11]),
+            ([0, 0.285, 0.11], [0.21, 0.005, 0.11]),
+            ([0, -0.285, 0.11], [0.21, 0.005, 0.11]),
+        ):
+            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=half)
     if obj is not None:
         radius, half_length = 0.025, 0.1
         pipe = spec.worldbody.add_body(name="pipe", pos=[0, 0, radius])
@@ -259,11 +269,17 @@ def test_floating_hand_ctrl_puts_the_tcp_where_asked() -> None:
 
 
 @pytest.mark.parametrize(
-    ("side", "obj"), [("right", "cylinder"), ("right", "hollow"), ("left", "cylinder")]
+    ("side", "obj", "in_box"),
+    [
+        ("right", "cylinder", False),
+        ("right", "hollow", True),
+        ("left", "cylinder", True),
+    ],
 )
-def test_floating_hand_lifts_a_5cm_pipe_and_holds_it(side: str, obj: str) -> None:
-    """Closed on a 5 cm pipe on the floor, the hand lifts it 20 cm and holds it 2 s."""
-    rig = _rig(side, obj, tcp_z=0.175)
+def test_floating_hand_lifts_a_5cm_pipe_and_holds_it(side: str, obj: str, in_box: bool) -> None:
+    """Closed on a 5 cm pipe on the floor (or lying in a box), the hand lifts it 20 cm and
+    holds it 2 s."""
+    rig = _rig(side, obj, tcp_z=0.175, in_box=in_box)
     m, d = rig.model, rig.data
     assert m.neq == 0, "the grasp must hold by contact and friction only"
     pipe = m.body("pipe")

@@ -10,6 +10,7 @@ from affordgrasp.perception._preprocess import (
     statistical_outlier_mask,
     voxel_downsample,
 )
+from affordgrasp.perception._self_filter import self_filter
 from affordgrasp.perception._segment import SegmentationConfig, estimate_normals, segment
 from affordgrasp.perception._types import Segmentation
 
@@ -24,6 +25,7 @@ __all__ = [
     "radius_outlier_mask",
     "segment",
     "segment_frame",
+    "self_filter",
     "statistical_outlier_mask",
     "voxel_downsample",
 ]

@@ -45,7 +45,7 @@ class PreprocessConfig:
     voxel_size: float = 0.004
     wall_margin: float = 0.01
     floor_margin: float = 0.005
-    above_rim: float = 0.15
+    above_rim: float = 0.10
     outlier_radius: float = 0.009
     min_neighbors: int = 5
     statistical_neighbors: int = 0

@@ -1,0 +1,43 @@
+"""The robot's self filter removes its own hands from the camera's cloud."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from affordgrasp.errors import InputError
+from affordgrasp.geometry import SE3
+from affordgrasp.io import PointCloud
+from affordgrasp.perception import self_filter
+
+
+def test_points_inside_the_hand_spheres_are_dropped_and_the_rest_kept() -> None:
+    """Points within a sphere (robot frame) go, points outside stay, with their pixels."""
+    T_robot_camera = SE3.from_rotation_and_translation(
+        np.array([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]]), [0.0, 0.0, 1.5]
+    )
+    rng = np.random.default_rng(0)
+    points_robot = rng.uniform([0.3, -0.3, 0.8], [0.9, 0.3, 1.2], (5000, 3))
+    points_camera = T_robot_camera.inverse().apply(points_robot)
+    pixels = np.arange(10000, dtype=np.int32).reshape(5000, 2)
+    cloud = PointCloud(points_camera.astype(np.float32), pixels=pixels)
+    spheres = np.array([[0.5, 0.2, 1.1, 0.08], [0.7, -0.2, 1.0, 0.05]])
+    out = self_filter(cloud, T_robot_camera, spheres)
+    inside = (
+        np.linalg.norm(points_robot[:, None] - spheres[None, :, :3], axis=2) <= spheres[:, 3]
+    ).any(1)
+    assert len(out) == int((~inside).sum()) < len(cloud)
+    back = T_robot_camera.apply(out.points)
+    assert (
+        np.linalg.norm(back[:, None] - spheres[None, :, :3], axis=2) > spheres[:, 3] - 1e-4
+    ).all()
+    assert out.pixels is not None and set(map(tuple, out.pixels)) <= set(map(tuple, pixels))
+
+
+def test_bad_spheres_are_refused() -> None:
+    """NaN centres or negative radii raise InputError."""
+    cloud = PointCloud(np.zeros((3, 3), np.float32) + [0, 0, 1])
+    with pytest.raises(InputError):
+        self_filter(cloud, SE3.identity(), [[np.nan, 0, 0, 0.1]])
+    with pytest.raises(InputError):
+        self_filter(cloud, SE3.identity(), [[0, 0, 0, -0.1]])
