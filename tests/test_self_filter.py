@@ -36,7 +36,7 @@ def test_points_inside_the_hand_spheres_are_dropped_and_the_rest_kept() -> None:
 
 def test_bad_spheres_are_refused() -> None:
     """NaN centres or negative radii raise InputError."""
-    cloud = PointCloud(np.zeros((3, 3), np.float32) + [0, 0, 1])
+    cloud = PointCloud(np.tile(np.float32([0, 0, 1]), (3, 1)))
     with pytest.raises(InputError):
         self_filter(cloud, SE3.identity(), [[np.nan, 0, 0, 0.1]])
     with pytest.raises(InputError):
