@@ -1,61 +1,100 @@
-"""``make demo``: the main job, end to end on data this module makes itself.
+"""``make demo``: the main job, end to end in the simulated cell.
 
-Renders a cluttered box of six objects from a head camera 1 m away with Kinect-like noise,
-writes ten frames as PLY files and a scene.json, runs ``affordgrasp extract`` on them, prints the
-affordances and writes a picture.
+ARMAR-6 clears a box of six unknown objects autonomously: it looks (10 noisy head-camera frames
+through the temporal filter), labels each affordance reachable or not, selects one with the
+``clearance`` policy and executes it; a referee judges every execution. Writes RESULT.json and a
+short report with pictures of the scene before and after into the output folder.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
+from typing import Any
 
-import numpy as np
-
-from affordgrasp.cli import main as cli_main
-from affordgrasp.io import SceneSpec, save_scene, write_ply
-from affordgrasp.testing import cluttered_box_scene, frame_to_cloud, kinect_noise, render
-
-
-def make_frames(out: Path, *, seed: int = 7, n_frames: int = 10) -> tuple[list[Path], Path]:
-    """Write ``n_frames`` noisy camera-frame PLY files and scene.json into ``out``."""
-    out.mkdir(parents=True, exist_ok=True)
-    sc = cluttered_box_scene(seed)
-    frame = render(sc.primitives, sc.intrinsics, sc.T_robot_camera)
-    rng = np.random.default_rng(seed)
-    paths = []
-    for k in range(n_frames):
-        noisy = frame.with_depth(kinect_noise(frame.depth, rng))
-        p = out / f"frame_{k}.ply"
-        write_ply(p, frame_to_cloud(noisy, sc.intrinsics))
-        paths.append(p)
-    scene_path = out / "scene.json"
-    save_scene(SceneSpec(sc.T_robot_camera, sc.box, sc.intrinsics, 0.0001), scene_path)
-    return paths, scene_path
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--out", default="demo-output", help="output folder")
-    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--out", default="demo-output", help="output folder (default demo-output)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--policy", default="clearance")
     args = ap.parse_args(argv)
+
+    from PIL import Image
+
+    from affordgrasp.commands.extract import write_json_atomic
+    from affordgrasp.commands.run import _print_grasp, _print_look
+    from affordgrasp.experiments import Look, run_episode
+    from affordgrasp.sim.camera import render_overview
+    from affordgrasp.viz import affordance_picture, save_picture
+
     out = Path(args.out)
-    print(f"rendering 10 noisy frames of a cluttered box (seed {args.seed}) into {out}/")
-    frames, scene = make_frames(out / "frames", seed=args.seed)
-    code = cli_main(
-        [
-            "extract",
-            *map(str, frames),
-            "--scene",
-            str(scene),
-            "--out",
-            str(out / "affordances.json"),
-            "--picture",
-            str(out / "affordances.png"),
-        ]
+    out.mkdir(parents=True, exist_ok=True)
+    held: dict[str, Any] = {}
+    looks: list[Look] = []
+
+    def on_start(cell: Any) -> None:
+        held["cell"] = cell
+        Image.fromarray(render_overview(cell.model, cell.data)).save(out / "before.png")
+
+    def on_look(look: Look) -> None:
+        _print_look(look)
+        if not looks:
+            seg = look.segmentation
+            img = affordance_picture(
+                look.affordances,
+                look.scene,
+                image=look.rgb,  # type: ignore[arg-type]
+                points_robot=None if seg is None else seg.cloud.points,
+                labels=None if seg is None else seg.labels,
+            )
+            save_picture(img, out / "first_look.png")
+        looks.append(look)
+
+    print(f"demo: ARMAR-6 clears a box of 6 unknown objects (seed {args.seed}, {args.policy})")
+    result = run_episode(
+        seed=args.seed, policy=args.policy, on_start=on_start, on_look=on_look,
+        on_grasp=_print_grasp,
+    )  # fmt: skip
+    cell = held["cell"]
+    Image.fromarray(render_overview(cell.model, cell.data)).save(out / "after.png")
+    write_json_atomic(out / "result.json", result.to_dict())
+    rate = result.successful_grasps / max(result.grasp_executions, 1)
+    rows = "\n".join(
+        f"| {g.index + 1} | {g.arm} | {'success' if g.success else 'failure'} | "
+        f"{', '.join(g.objects_placed) or g.reason} | {g.duration_s:.1f} |"
+        for g in result.grasps
     )
-    return code
+    report = f"""# affordgrasp demo: autonomous bin clearing (seed {args.seed})
+
+Policy `{args.policy}`. Cleared **{result.objects_cleared} of {result.objects_total}** objects with
+{result.grasp_executions} grasp executions, **{rate:.0%} successful**;
+{result.sim_time_s:.0f} s simulated, {result.wall_time_s:.0f} s wall.
+{"Canceled: " + result.canceled if result.canceled else "The box was emptied."}
+
+| before | after |
+| --- | --- |
+| ![before](before.png) | ![after](after.png) |
+
+The first look: affordances as hands, green where an arm can take them, red where none can.
+
+![first look](first_look.png)
+
+| # | arm | outcome | object or reason | duration [s] |
+| --- | --- | --- | --- | --- |
+{rows}
+"""
+    (out / "report.md").write_text(report)
+    print(
+        f"cleared {result.objects_cleared}/{result.objects_total} objects, "
+        f"{result.successful_grasps}/{result.grasp_executions} grasps successful"
+    )
+    print(f"report -> {out / 'report.md'} (before.png, first_look.png, after.png, result.json)")
+    return 0
 
 
 if __name__ == "__main__":

@@ -121,9 +121,10 @@ def _candidate_centers(t: NDArray[np.float64], config: ExtractorConfig) -> NDArr
     length = t_hi - t_lo
     margin = min(config.end_margin, length / 2)
     count = 1 + int(np.floor((length - 2 * margin) / config.interval + 1e-9))
-    out: NDArray[np.float64] = (t_lo + t_hi) / 2 + (
-        np.arange(count) - (count - 1) / 2
-    ) * config.interval
+    out = np.asarray(
+        (t_lo + t_hi) / 2 + (np.arange(count) - (count - 1) / 2) * config.interval,
+        dtype=np.float64,
+    )
     return out
 
 
@@ -231,7 +232,9 @@ class OobbExtractor:
             source="oobb",
             n_segment_points=len(p),
         )
-        return out if out else ridge_grasps(p, n, segment, floor_z=box.floor_z, config=cfg)
+        if out or n is None:
+            return out
+        return ridge_grasps(p, n, segment, floor_z=box.floor_z, config=cfg)
 
 
 @register_extractor("pca")

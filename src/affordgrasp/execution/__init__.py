@@ -1,5 +1,97 @@
-"""Step VI: executing a selected grasp and placing the object, always abortable."""
+"""Step VI: executing a selected grasp and placing the object, always abortable.
+
+``ArmKinematics`` is the robot's model of itself (FK, mink IK, collisions with its body and the
+known boxes); ``label_affordances`` marks which arm can take each grasp; ``GraspExecutor`` runs
+pre-pose, guarded approach, close, lift, VMP transport, release and return on any ``Robot``.
+"""
+
+from typing import TYPE_CHECKING
 
 from affordgrasp.execution._vmp import VMP, VMPConfig
 
-__all__ = ["VMP", "VMPConfig"]
+if TYPE_CHECKING:
+    from affordgrasp.execution._executor import (
+        FAILURE_CODES,
+        ExecutionError,
+        ExecutionEvent,
+        ExecutionReport,
+        ExecutorConfig,
+        GraspExecutor,
+        Phase,
+        placing_demonstration,
+    )
+    from affordgrasp.execution._feasibility import (
+        DEFAULT_TILTS_DEG,
+        GraspPlan,
+        SeenObstacles,
+        can_place,
+        find_place_pose,
+        grasp_variants,
+        label_affordances,
+        plan_grasp,
+        prepose_of,
+    )
+    from affordgrasp.execution._kinematics import ArmKinematics, Contact, IKResult, KinematicsConfig
+
+__all__ = [
+    "DEFAULT_TILTS_DEG",
+    "FAILURE_CODES",
+    "VMP",
+    "ArmKinematics",
+    "Contact",
+    "ExecutionError",
+    "ExecutionEvent",
+    "ExecutionReport",
+    "ExecutorConfig",
+    "GraspExecutor",
+    "GraspPlan",
+    "IKResult",
+    "KinematicsConfig",
+    "Phase",
+    "SeenObstacles",
+    "VMPConfig",
+    "can_place",
+    "find_place_pose",
+    "grasp_variants",
+    "label_affordances",
+    "placing_demonstration",
+    "plan_grasp",
+    "prepose_of",
+]
+
+_LAZY = {
+    # The kinematics need the sim extra (MuJoCo, mink, the ARMAR-6 model): imported on first use
+    # so that the VMP (pure numpy) works without it.
+    "ArmKinematics": "_kinematics",
+    "Contact": "_kinematics",
+    "IKResult": "_kinematics",
+    "KinematicsConfig": "_kinematics",
+    "DEFAULT_TILTS_DEG": "_feasibility",
+    "GraspPlan": "_feasibility",
+    "SeenObstacles": "_feasibility",
+    "can_place": "_feasibility",
+    "find_place_pose": "_feasibility",
+    "grasp_variants": "_feasibility",
+    "label_affordances": "_feasibility",
+    "plan_grasp": "_feasibility",
+    "prepose_of": "_feasibility",
+    "FAILURE_CODES": "_executor",
+    "ExecutionError": "_executor",
+    "ExecutionEvent": "_executor",
+    "ExecutionReport": "_executor",
+    "ExecutorConfig": "_executor",
+    "GraspExecutor": "_executor",
+    "Phase": "_executor",
+    "placing_demonstration": "_executor",
+}
+
+
+def __getattr__(name: str) -> object:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'affordgrasp.execution' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"affordgrasp.execution.{module}"), name)
+    globals()[name] = value
+    return value

@@ -13,7 +13,17 @@ import numpy as np
 
 from affordgrasp.sim.cell import ObjectState
 
-FAILURE_REASONS = ("missed", "slipped", "collided", "dropped outside", "unreachable", "aborted")
+FAILURE_REASONS = (
+    "missed",
+    "slipped",
+    "collided",
+    "dropped outside",
+    "unreachable",
+    "timeout",
+    "aborted",
+)
+# The executor's own failure codes, as the referee names them.
+_ROBOT_REASONS = {"dropped": "slipped"}
 
 
 @dataclass(frozen=True)
@@ -59,10 +69,11 @@ def judge(
     outside = [
         s.name for s in after if s.name in was_in_source and not s.in_box and not s.in_target
     ]
+    robot_says = _ROBOT_REASONS.get(robot_reason, robot_reason) if robot_reason else None
     if outside:
         reason = "dropped outside"
-    elif robot_reason in FAILURE_REASONS:
-        reason = robot_reason
+    elif robot_says in FAILURE_REASONS:
+        reason = str(robot_says)
     else:
         reason = "slipped"
     return Verdict(False, (), reason, moved)

@@ -10,8 +10,8 @@ from affordgrasp.perception._preprocess import (
     statistical_outlier_mask,
     voxel_downsample,
 )
-from affordgrasp.perception._self_filter import self_filter
 from affordgrasp.perception._segment import SegmentationConfig, estimate_normals, segment
+from affordgrasp.perception._self_filter import self_filter
 from affordgrasp.perception._types import Segmentation
 
 __all__ = [

@@ -11,6 +11,7 @@ from affordgrasp.geometry import SE3
 from affordgrasp.io import CameraIntrinsics, PointCloud
 
 Arm = Literal["right", "left"]
+ARMS: tuple[Arm, ...] = ("right", "left")
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,12 @@ class Robot(Protocol):
         ...
 
     def wrist_wrench(self, arm: Arm) -> NDArray[np.float64]:
-        """(6,) force (N) then torque (N m) of ``arm``'s wrist F/T sensor, sensor frame."""
+        """(6,) force (N) then torque (N m) of ``arm``'s wrist F/T sensor: what the arm exerts
+        on the hand, rotated into the robot frame with the arm's own kinematics.
+
+        In the robot frame the hand's weight is a constant offset whatever the wrist's
+        orientation, so a change in the reading means contact or load.
+        """
         ...
 
     def set_hand(self, arm: Arm, closure: float) -> None:
@@ -77,5 +83,9 @@ class Robot(Protocol):
         ...
 
     def hand_closure(self, arm: Arm) -> float:
-        """Measured closure of ``arm``'s hand in [0, 1] (1 = closed on nothing)."""
+        """Measured closure of ``arm``'s hand in [0, 1] (1 = closed on nothing).
+
+        For a hand with several actuators, the least closed one: a hand commanded closed
+        holds something while any finger group is blocked short of its limit.
+        """
         ...

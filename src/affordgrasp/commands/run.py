@@ -1,0 +1,76 @@
+"""``affordgrasp run``: one episode of the paper's protocol in the simulated cell."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from affordgrasp.commands.extract import write_json_atomic
+from affordgrasp.experiments import MODES, GraspRecord, Look, run_episode
+from affordgrasp.selection import policy_names
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "run",
+        help="clear a box in the simulated cell and judge every grasp execution",
+        description="Build a seeded cell, then look, select, execute and judge until the box "
+        "is empty, 10 grasps failed, 10 minutes of simulated time passed or no reachable "
+        "affordance remains.",
+    )
+    p.add_argument("--mode", choices=MODES, default="autonomous", help="operational mode")
+    p.add_argument("--seed", type=int, required=True, help="same seed, same episode")
+    p.add_argument("--objects", nargs="+", metavar="FILE", default=[], help="OBJ/STL/URDF")
+    p.add_argument(
+        "--policy",
+        default="clearance",
+        help=f"selection policy: {', '.join(policy_names())} (default clearance)",
+    )
+    p.add_argument("--n-objects", type=int, default=6, help="objects in the box (default 6)")
+    p.add_argument("--out", required=True, metavar="RESULT.json", help="episode result")
+    p.set_defaults(func=run)
+
+
+def _print_grasp(r: GraspRecord) -> None:
+    x, y, z = r.affordance["position"]
+    what = f"placed {', '.join(r.objects_placed)}" if r.success else f"failed: {r.reason}"
+    print(
+        f"grasp {r.index + 1:2d}  {r.arm:5s} at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m  "
+        f"{'success' if r.success else 'FAILURE':7s}  {what}  "
+        f"(phase {r.phase_reached}, {r.duration_s:.1f} s, t = {r.sim_time_s:.0f} s)",
+        flush=True,
+    )
+
+
+def _print_look(look: Look) -> None:
+    feasible = sum(bool(a.labels and a.labels.get("arm")) for a in look.affordances)
+    print(
+        f"  looked: {len(look.affordances)} affordances, {feasible} reachable",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from affordgrasp.experiments import EpisodeConfig
+
+    print(f"episode: seed {args.seed}, mode {args.mode}, policy {args.policy}", flush=True)
+    result = run_episode(
+        seed=args.seed,
+        mode=args.mode,
+        policy=args.policy,
+        objects=args.objects,
+        config=EpisodeConfig(n_objects=args.n_objects),
+        on_grasp=_print_grasp,
+        on_look=_print_look,
+    )
+    write_json_atomic(args.out, result.to_dict())
+    rate = result.successful_grasps / max(result.grasp_executions, 1)
+    print(
+        f"cleared {result.objects_cleared}/{result.objects_total} objects with "
+        f"{result.grasp_executions} grasp executions ({rate:.0%} successful); "
+        f"{result.sim_time_s:.0f} s simulated, {result.wall_time_s:.0f} s wall"
+        + (f"; canceled: {result.canceled}" if result.canceled else "")
+    )
+    print(f"result -> {args.out}")
+    return 0

@@ -1,0 +1,636 @@
+"""Feasibility labels: which arm can take a grasp affordance, from the robot's self-model alone.
+
+A grasp is *reachable* with an arm when IK succeeds, within joint limits, for the grasp pose and
+for its pre-pose (the grasp lifted by a fixed offset along the robot's z axis, same
+orientation); it is *collision-free* when at both solutions the arm touches neither the robot's
+body, the other arm, nor the known boxes and tables (``ArmKinematics.collisions``).
+
+The hand's TCP may take a grasp in more than one way: closing has no sign, so the grasp turned
+180° about its approach axis is the same grasp; and a power grasp wraps around the palm's width
+axis (the TCP's y, a held cylinder's axis), so small turns about it keep the grasp. Both are
+tried, untilted first, because ARMAR-6's hand and last wrist link lie flat, ~40 cm long, at
+the height of a top-down grasp: deep in a box many poses only fit turned or tilted.
+
+Objects are not in the self-model, but the head camera sees them: with ``SeenObstacles`` (the
+segmented cloud of the box) a grasp is also not collision-free when the hand, moving down from
+the safe height above the box to the grasp, would sweep through seen points of other objects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from affordgrasp.affordances import GraspAffordance
+from affordgrasp.errors import InputError
+from affordgrasp.execution._kinematics import ARMS, R_FLIP_Z, ArmKinematics
+from affordgrasp.geometry import SE3, BoxSpec
+from affordgrasp.robot import Arm
+
+# Turns about the TCP's y axis tried in this order, degrees (0 first: the grasp as extracted).
+# Measured over six generated scenes: ±15° places about twice as many objects as no tilt;
+# ±30° adds no successes and more misses.
+DEFAULT_TILTS_DEG: tuple[float, ...] = (0.0, 15.0, -15.0)
+
+# Choosing between two feasible arms: the one on the object's side unless the other's joints
+# move this much less, rad.
+SIDE_PREFERENCE_RAD = 1.0
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """How one arm takes one grasp: the TCP poses and joint positions of grasp and pre-pose.
+
+    Attributes:
+        arm: "right" or "left".
+        T_robot_tcp_grasp: TCP at the grasp (the affordance's pose, maybe turned or tilted).
+        T_robot_tcp_prepose: The same lifted by the pre-pose offset along the robot's z.
+        q_grasp: (8,) joint positions at the grasp, rad.
+        q_prepose: (8,) joint positions at the pre-pose, rad.
+        flipped: Turned 180° about the approach axis.
+        tilt_deg: Turned about the TCP's y axis (palm width), degrees.
+        reachable: IK succeeded for both poses within joint limits.
+        collision_free: Neither solution collides.
+        reason: Why it is not feasible, else None.
+    """
+
+    arm: Arm
+    T_robot_tcp_grasp: SE3
+    T_robot_tcp_prepose: SE3
+    q_grasp: NDArray[np.float64]
+    q_prepose: NDArray[np.float64]
+    flipped: bool
+    tilt_deg: float
+    reachable: bool
+    collision_free: bool
+    reason: str | None
+
+    @property
+    def feasible(self) -> bool:
+        return self.reachable and self.collision_free
+
+
+def prepose_of(T_robot_tcp: SE3, offset: float) -> SE3:
+    """The pre-pose above a grasp: ``offset`` m along the robot's +z, same orientation."""
+    return SE3.from_rotation_and_translation(
+        T_robot_tcp.rotation(), T_robot_tcp.translation + np.array([0.0, 0.0, offset])
+    )
+
+
+def grasp_variants(
+    T_robot_grasp: SE3, tilts_deg: Sequence[float] = DEFAULT_TILTS_DEG
+) -> list[tuple[SE3, bool, float]]:
+    """(TCP pose, flipped, tilt in degrees) ways to take a grasp, in order of preference."""
+    R = T_robot_grasp.rotation()
+    p = T_robot_grasp.translation
+    out = []
+    for tilt in tilts_deg:
+        a = np.deg2rad(tilt)
+        c, s = np.cos(a), np.sin(a)
+        R_tilt = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # about the TCP's y
+        for flipped in (False, True):
+            R_tcp = R @ (R_FLIP_Z if flipped else np.eye(3)) @ R_tilt
+            out.append((SE3.from_rotation_and_translation(R_tcp, p), flipped, float(tilt)))
+    return out
+
+
+# Height above a box's rim at which the hand moves freely (ExecutorConfig.safe_height).
+SAFE_HEIGHT = 0.06
+
+
+class SeenObstacles:
+    """Points the head camera saw in the box, for checking the hand's way down to a grasp.
+
+    Args:
+        points_robot: (N, 3) points, m, robot frame: the segmented cloud of the box
+            (``Segmentation.cloud.points``), objects only (box and floor removed).
+        labels: (N,) segment label of each point, or None. Points of the grasped segment do
+            not count while the hand approaches it from its pre-pose (it is meant to touch it).
+        min_hits: A hand part holding at least this many points collides (depth noise and
+            stray points make single hits meaningless).
+        step: Height step of the sweep, m.
+    """
+
+    def __init__(
+        self,
+        points_robot: ArrayLike,
+        labels: ArrayLike | None = None,
+        *,
+        min_hits: int = 5,
+        step: float = 0.015,
+    ) -> None:
+        pts = np.asarray(points_robot, dtype=np.float64).reshape(-1, 3)
+        if not np.all(np.isfinite(pts)):
+            raise InputError("obstacle points must be finite (robot frame, m)")
+        self.points = pts
+        self.labels = None if labels is None else np.asarray(labels).reshape(-1)
+        if self.labels is not None and len(self.labels) != len(pts):
+            raise InputError(f"{len(self.labels)} labels for {len(pts)} obstacle points")
+        if min_hits < 1 or not step > 0:
+            raise InputError(f"min_hits must be >= 1 and step > 0 m, got {min_hits}, {step}")
+        self.min_hits = int(min_hits)
+        self.step = float(step)
+        self._tree = cKDTree(pts[:, :2]) if len(pts) else None
+
+    def __repr__(self) -> str:
+        return f"SeenObstacles({len(self.points)} points, min_hits={self.min_hits})"
+
+    def sweep_hits(
+        self,
+        kinematics: ArmKinematics,
+        arm: Arm,
+        T_robot_tcp: SE3,
+        *,
+        top_z: float,
+        approach_height: float,
+        own_segment: int = -1,
+    ) -> str | None:
+        """What the hand hits moving straight down from TCP height ``top_z`` to ``T_robot_tcp``,
+        as "<hand part> at <height> cm above the grasp", or None when the way is clear.
+
+        Below ``approach_height`` above the grasp (the guarded approach) points of
+        ``own_segment`` are ignored, and so is the thumb within 2 cm of the grasp, where it
+        meets the object by design.
+        """
+        if self._tree is None:
+            return None
+        geoms = kinematics.rigid_hand_geoms(arm)
+        R = T_robot_tcp.rotation()
+        t = T_robot_tcp.translation
+        reach = max(
+            float(np.linalg.norm((R @ g.T_tcp_geom.translation)[:2])) + g.radius for g in geoms
+        )
+        idx = self._tree.query_ball_point(t[:2], r=reach)
+        if len(idx) < self.min_hits:
+            return None
+        idx = np.asarray(idx)
+        pts = self.points[idx]
+        own = (
+            np.zeros(len(idx), dtype=bool)
+            if self.labels is None or own_segment < 0
+            else self.labels[idx] == own_segment
+        )
+        down_tcp = R.T @ np.array([0.0, 0.0, 1.0])
+        base_tcp = (pts - t) @ R
+        n_heights = int(np.floor(max(top_z - t[2], 0.0) / self.step + 1e-9)) + 1
+        first: tuple[float, str, int] | None = None
+        # Raising the hand by h lowers the points by h in its frame: a point passes a
+        # primitive's centre at h = its offset along the down axis, and can only be inside it
+        # for heights within the primitive's radius of that.
+        centres = np.stack([g.T_tcp_geom.translation for g in geoms])
+        rel = base_tcp[None, :, :] - centres[:, None, :]
+        along_all = rel @ down_tcp
+        across_all = np.linalg.norm(rel - along_all[..., None] * down_tcp, axis=2)
+        for gi, g in enumerate(geoms):
+            along = along_all[gi]
+            near = (across_all[gi] <= g.radius) & (along >= -g.radius)
+            near &= along <= (n_heights - 1) * self.step + g.radius
+            if np.count_nonzero(near) < self.min_hits:
+                continue
+            cand, h_pass = base_tcp[near], along[near]
+            cand_own = own[near]
+            counts = np.zeros(n_heights, dtype=int)
+            k0 = np.round(h_pass / self.step).astype(int)
+            span = int(np.ceil(g.radius / self.step))
+            for j in range(-span, span + 1):
+                k = k0 + j
+                ok = (k >= 0) & (k < n_heights)
+                if not np.any(ok):
+                    continue
+                h = k[ok] * self.step
+                inside = g.contains(cand[ok] - h[:, None] * down_tcp)
+                keep = inside & ~(cand_own[ok] & (h < approach_height))
+                if "thumb" in g.name:
+                    keep &= h >= 0.02  # the thumb meets the object near the grasp by design
+                counts += np.bincount(k[ok][keep], minlength=n_heights)
+            hit = np.flatnonzero(counts >= self.min_hits)
+            if len(hit) and (first is None or hit[0] * self.step < first[0]):
+                first = (float(hit[0] * self.step), g.name, int(counts[hit[0]]))
+        if first is None:
+            return None
+        h, name, hits = first
+        return f"{name} hits {hits} seen points {h * 100:.0f} cm above the grasp"
+
+
+def _sweep_top(kinematics: ArmKinematics, T_pre: SE3) -> float:
+    """TCP height from which the hand comes down to the pre-pose: the safe height over the box
+    below it, or the pre-pose itself."""
+    p = T_pre.translation
+    for box in kinematics.boxes.values():
+        if box.contains(np.array([[p[0], p[1], box.center[2]]]))[0]:
+            return max(p[2], box.top_z + SAFE_HEIGHT)
+    return float(p[2])
+
+
+R_TOP_DOWN = np.diag([1.0, -1.0, -1.0])
+
+
+def _yaw_of(R_robot_tcp: NDArray[np.float64]) -> float:
+    """Heading of the TCP's closing (x) axis in the horizontal plane, rad (0 for a top-down
+    TCP whose x is along the robot's x)."""
+    x = R_robot_tcp[:, 0]
+    if np.hypot(x[0], x[1]) < 1e-6:  # closing vertical: take the palm's width axis instead
+        y = R_robot_tcp[:, 1]
+        return float(np.arctan2(y[1], y[0]) - np.pi / 2)
+    return float(np.arctan2(x[1], x[0]))
+
+
+def place_candidates(
+    target_box: BoxSpec,
+    R_robot_tcp: NDArray[np.float64],
+    *,
+    heights: Sequence[float] = (0.08, 0.05, 0.12),
+) -> list[SE3]:
+    """TCP poses above ``target_box``'s centre to release an object from, in order of
+    preference: for each height over the rim, the held orientation itself, then top-down
+    orientations on a fixed 30° grid of headings, nearest the held heading first."""
+    yaw_now = _yaw_of(R_robot_tcp)
+    grid = np.deg2rad(np.arange(0.0, 360.0, 30.0))
+    order = np.argsort(np.abs((grid - yaw_now + np.pi) % (2 * np.pi) - np.pi))
+    out = []
+    for dz in heights:
+        p = np.array([target_box.center[0], target_box.center[1], target_box.top_z + dz])
+        out.append(SE3.from_rotation_and_translation(R_robot_tcp, p))
+        for a in grid[order]:
+            c, s = np.cos(a), np.sin(a)
+            Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            out.append(SE3.from_rotation_and_translation(Rz @ R_TOP_DOWN, p))
+    return out
+
+
+def find_place_pose(
+    kinematics: ArmKinematics,
+    arm: Arm,
+    target_box: BoxSpec,
+    *,
+    R_robot_tcp: NDArray[np.float64],
+    q_seed: ArrayLike,
+    q_other: ArrayLike | None = None,
+) -> tuple[SE3, NDArray[np.float64]] | None:
+    """The first reachable, collision-free release pose of :func:`place_candidates` and its
+    joint positions, or None when ``arm`` cannot place into ``target_box``."""
+    for T in place_candidates(target_box, R_robot_tcp):
+        if kinematics.hand_collisions(arm, T):
+            continue
+        ik = kinematics.solve_ik(arm, T, q_seed=q_seed, avoid_collisions=True, q_other=q_other)
+        if ik.success and not ik.contacts:
+            return T, ik.q
+    return None
+
+
+def can_place(
+    kinematics: ArmKinematics,
+    arm: Arm,
+    target_box: BoxSpec,
+    *,
+    q_current: ArrayLike,
+    q_other: ArrayLike | None = None,
+) -> str | None:
+    """Why ``arm`` cannot carry objects into ``target_box``, or None when it can: it needs a
+    release pose above the box and a collision-free joint path to it from a top-down pose
+    above every other known box (where it lifts objects)."""
+    found = find_place_pose(
+        kinematics, arm, target_box, R_robot_tcp=R_TOP_DOWN, q_seed=q_current, q_other=q_other
+    )
+    if found is None:
+        return f"the {arm} arm cannot reach a release pose above the target box"
+    _, q_place = found
+    for name, box in kinematics.boxes.items():
+        if box == target_box:
+            continue
+        above = np.array([box.center[0], box.center[1], box.top_z + SAFE_HEIGHT + 0.1])
+        ik = kinematics.solve_ik(
+            arm,
+            SE3.from_rotation_and_translation(R_TOP_DOWN, above),
+            q_seed=q_place,
+            symmetric=True,
+            avoid_collisions=True,
+            q_other=q_other,
+        )
+        if not ik.success or ik.contacts:
+            return f"the {arm} arm cannot reach above the {name}"
+        if kinematics.plan_joint_path(arm, ik.q, q_place, q_other=q_other) is None:
+            return f"the {arm} arm finds no collision-free way from the {name} to the target box"
+    return None
+
+
+def plan_grasp(
+    kinematics: ArmKinematics,
+    T_robot_grasp: SE3,
+    arm: Arm,
+    *,
+    q_current: ArrayLike,
+    q_other: ArrayLike | None = None,
+    prepose_offset: float = 0.12,
+    tilts_deg: Sequence[float] = DEFAULT_TILTS_DEG,
+    flips: bool = True,
+    obstacles: SeenObstacles | None = None,
+    segment: int = -1,
+    lift_height: float = 0.22,
+) -> GraspPlan:
+    """The best way for ``arm`` to take the grasp at ``T_robot_grasp`` (see the module doc).
+
+    Variants whose hand (rigid in the TCP frame) would hit a box, or seen points, anywhere on
+    its way straight down from the safe height to the grasp are ruled out without IK; the rest
+    are tried by tilt (0 first), and among the feasible ones of the first tilt that has any,
+    the one whose grasp solution is nearest ``q_current`` wins. When none is feasible, the
+    returned plan is the most nearly feasible (reachable but colliding over unreachable) with
+    ``reason`` set.
+
+    Args:
+        kinematics: The robot's self-model with the known boxes.
+        T_robot_grasp: Grasp pose (affordance frame: z approach, x closing), robot frame.
+        arm: "right" or "left".
+        q_current: (8,) current joint positions of ``arm``, rad (IK seed, preference).
+        q_other: (8,) joint positions of the other arm for the collision checks (default home).
+        prepose_offset: Height of the pre-pose above the grasp, m.
+        tilts_deg: Turns about the TCP's y axis to try, degrees, in order.
+        flips: Also try each variant turned 180° about the approach axis.
+        obstacles: Seen points the hand must not sweep through on its way down.
+        segment: The grasped object's segment label in ``obstacles`` (-1: unknown).
+        lift_height: How far the executor lifts the object, m: the lifted pose must be
+            reachable and clear of the robot too.
+    """
+    if not (np.isfinite(prepose_offset) and prepose_offset >= 0):
+        raise InputError(f"prepose_offset must be >= 0 m, got {prepose_offset}")
+    q_cur = np.asarray(q_current, dtype=np.float64)
+    variants = [v for v in grasp_variants(T_robot_grasp, tilts_deg) if flips or not v[1]]
+    # The hand and last wrist link are rigid in the TCP frame: a pose where they hit a box
+    # collides whatever the arm does, and costs no IK to rule out.
+    free: list[tuple[SE3, SE3, bool, float, float]] = []
+    first_hit: str | None = None
+    for T_tcp, flipped, tilt in variants:
+        T_pre = prepose_of(T_tcp, prepose_offset)
+        top_z = _sweep_top(kinematics, T_pre)
+        swept = kinematics.hand_sweep_collisions(arm, T_tcp, top_z=top_z)
+        if swept is not None:
+            h, hits = swept
+            first_hit = first_hit or f"hand: {hits[0]}, {h * 100:.0f} cm above the grasp"
+            continue
+        if obstacles is not None:
+            seen = obstacles.sweep_hits(
+                kinematics,
+                arm,
+                T_tcp,
+                top_z=top_z,
+                approach_height=prepose_offset + 0.01,
+                own_segment=segment,
+            )
+            if seen is not None:
+                first_hit = first_hit or f"hand: {seen}"
+                continue
+        free.append((T_tcp, T_pre, flipped, tilt, top_z))
+    best: GraspPlan | None = None
+    fallback: GraspPlan | None = None
+    for T_tcp, T_pre, flipped, tilt, top_z in free:
+        if best is not None and tilt != best.tilt_deg:
+            break  # the first tilt with a feasible variant wins
+        lift_z = max(T_tcp.translation[2] + lift_height, top_z)
+        plan = _plan_variant(kinematics, arm, T_tcp, T_pre, flipped, tilt, q_cur, q_other, lift_z)
+        if plan.feasible:
+            if best is None or _joint_distance(plan.q_grasp, q_cur) < _joint_distance(
+                best.q_grasp, q_cur
+            ):
+                best = plan
+        elif fallback is None or (plan.reachable and not fallback.reachable):
+            fallback = plan
+    if best is not None:
+        return best
+    if fallback is not None and (fallback.reachable or first_hit is None):
+        return fallback
+    # Every variant's hand hits something: still tell whether the arm could get there at all.
+    T_tcp, flipped, tilt = variants[0]
+    T_pre = prepose_of(T_tcp, prepose_offset)
+    ik = kinematics.solve_ik(arm, T_tcp, q_seed=q_cur, symmetric=True, restarts=0)
+    return GraspPlan(
+        arm,
+        ik.T_robot_tcp,
+        prepose_of(ik.T_robot_tcp, prepose_offset),
+        ik.q,
+        ik.q,
+        ik.flipped,
+        tilt,
+        ik.success,
+        False,
+        first_hit if ik.success else f"{ik.reason}; {first_hit}",
+    )
+
+
+def _plan_variant(
+    kin: ArmKinematics,
+    arm: Arm,
+    T_tcp: SE3,
+    T_pre: SE3,
+    flipped: bool,
+    tilt: float,
+    q_cur: NDArray[np.float64],
+    q_other: ArrayLike | None,
+    lift_z: float,
+) -> GraspPlan:
+    def plan(
+        q_g: NDArray[np.float64],
+        q_p: NDArray[np.float64],
+        reachable: bool,
+        free: bool,
+        reason: str | None,
+    ) -> GraspPlan:
+        return GraspPlan(arm, T_tcp, T_pre, q_g, q_p, flipped, tilt, reachable, free, reason)
+
+    ik_g = kin.solve_ik(arm, T_tcp, q_seed=q_cur, avoid_collisions=True, q_other=q_other)
+    if not ik_g.success:
+        return plan(ik_g.q, ik_g.q, False, False, f"grasp: {ik_g.reason}")
+    ik_p = kin.solve_ik(arm, T_pre, q_seed=ik_g.q, avoid_collisions=True, q_other=q_other)
+    if not ik_p.success:
+        return plan(ik_g.q, ik_p.q, False, False, f"pre-pose: {ik_p.reason}")
+    for ik, what in ((ik_g, "grasp"), (ik_p, "pre-pose")):
+        if ik.contacts:
+            return plan(ik_g.q, ik_p.q, True, False, f"{what}: {ik.contacts[0]}")
+    if lift_z > T_pre.translation[2]:
+        # The lift goes on above the pre-pose with the hand closed: the arm must clear the
+        # robot itself (the other arm) up there too.
+        T_lift = SE3.from_rotation_and_translation(
+            T_tcp.rotation(), [*T_tcp.translation[:2], lift_z]
+        )
+        ik_l = kin.solve_ik(arm, T_lift, q_seed=ik_p.q, restarts=0)
+        if not ik_l.success:
+            return plan(ik_g.q, ik_p.q, False, False, f"lift: {ik_l.reason}")
+        hits = kin.collisions(arm, ik_l.q, q_other=q_other, hand_closed=True)
+        if hits:
+            return plan(ik_g.q, ik_p.q, True, False, f"lift: {hits[0]}")
+    return plan(ik_g.q, ik_p.q, True, True, None)
+
+
+def _joint_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    return float(np.linalg.norm(a - b))
+
+
+def label_affordances(
+    affordances: Sequence[GraspAffordance],
+    kinematics: ArmKinematics,
+    *,
+    q_current: Mapping[Arm, ArrayLike],
+    prepose_offset: float = 0.12,
+    arms: Sequence[Arm] = ARMS,
+    tilts_deg: Sequence[float] = DEFAULT_TILTS_DEG,
+    obstacles: SeenObstacles | None = None,
+    target_box: BoxSpec | None = None,
+    lift_height: float = 0.22,
+    park_other: bool = True,
+) -> list[GraspAffordance]:
+    """Copies of ``affordances`` with feasibility ``labels`` for the arms in ``arms``.
+
+    Labels (JSON-friendly):
+        reachable: IK for grasp and pre-pose succeeds with some arm.
+        collision_free: ... and at both solutions that arm collides with nothing known.
+        arm: The arm to use ("right" or "left"), or None when no arm is reachable.
+        arms: Every arm for which the grasp is feasible (reachable and collision-free).
+        reason: Why it is infeasible (per arm, "; "-joined), else None.
+        flipped, tilt_deg: How the chosen arm's TCP takes the grasp (see ``grasp_variants``).
+        tcp_wxyz_xyz: The chosen TCP pose at the grasp, 7 floats, robot frame.
+        q_grasp, q_prepose: The chosen arm's joint positions, rad (8 floats each).
+
+    Args:
+        affordances: Grasps to label, robot frame.
+        kinematics: The robot's self-model with the known boxes.
+        q_current: Current (8,) joint positions of each arm in ``arms``, rad; the other arm
+            stays where it is for the collision checks.
+        prepose_offset: Height of the pre-pose above the grasp, m.
+        arms: Arms that may take the grasps.
+        tilts_deg: Turns about the TCP's y axis to try (see ``grasp_variants``).
+        obstacles: What the camera saw in the box; grasps whose hand would sweep through other
+            objects on the way down are not collision-free.
+        target_box: When given, an arm that cannot carry objects there (see
+            :func:`can_place`) takes no grasp.
+        lift_height: The executor's lift, m (``ExecutorConfig.lift_height``).
+        park_other: The executor parks the idle arm first (``ExecutorConfig.park_other_arm``):
+            check against the idle arm's park pose instead of where it is now.
+    """
+    for arm in arms:
+        if arm not in q_current:
+            raise InputError(f"q_current needs the joint positions of the {arm} arm")
+    current = {arm: np.asarray(q, dtype=np.float64) for arm, q in q_current.items()}
+
+    def idle(other: Arm) -> NDArray[np.float64] | None:
+        return kinematics.park(other) if park_other else current.get(other)
+
+    cannot_place: dict[Arm, str | None] = {}
+    for arm in arms:
+        other: Arm = "left" if arm == "right" else "right"
+        cannot_place[arm] = (
+            None
+            if target_box is None
+            else can_place(kinematics, arm, target_box, q_current=current[arm], q_other=idle(other))
+        )
+    out = []
+    for a in affordances:
+        plans: dict[Arm, GraspPlan] = {}
+        for arm in arms:
+            other = "left" if arm == "right" else "right"
+            why = cannot_place[arm]
+            if why is not None:
+                plans[arm] = _cannot_place(arm, a.T_robot_grasp, current[arm], prepose_offset, why)
+                continue
+            plans[arm] = plan_grasp(
+                kinematics,
+                a.T_robot_grasp,
+                arm,
+                q_current=current[arm],
+                q_other=idle(other),
+                prepose_offset=prepose_offset,
+                tilts_deg=tilts_deg,
+                obstacles=obstacles,
+                segment=a.segment,
+                lift_height=lift_height,
+            )
+        out.append(a.with_(labels={**(a.labels or {}), **_labels(a, plans, current)}))
+    return out
+
+
+def _cannot_place(
+    arm: Arm,
+    T_robot_grasp: SE3,
+    q_current: NDArray[np.float64],
+    prepose_offset: float,
+    reason: str,
+) -> GraspPlan:
+    return GraspPlan(
+        arm,
+        T_robot_grasp,
+        prepose_of(T_robot_grasp, prepose_offset),
+        q_current,
+        q_current,
+        False,
+        0.0,
+        False,
+        False,
+        reason,
+    )
+
+
+def _labels(
+    a: GraspAffordance, plans: Mapping[Arm, GraspPlan], current: Mapping[Arm, NDArray[np.float64]]
+) -> dict[str, object]:
+    feasible: list[Arm] = [arm for arm, p in plans.items() if p.feasible]
+    reachable: list[Arm] = [arm for arm, p in plans.items() if p.reachable]
+    pool: list[Arm] = feasible or reachable
+    chosen: Arm | None = None
+    if pool:
+        # The arm on the object's side (y < 0 is the robot's right), unless the other moves
+        # clearly less.
+        side: Arm = "right" if a.position[1] < 0 else "left"
+
+        def cost(arm: Arm) -> float:
+            d = _joint_distance(plans[arm].q_grasp, current[arm])
+            return d + (0.0 if arm == side else SIDE_PREFERENCE_RAD)
+
+        best_arm: Arm = min(pool, key=cost)
+        chosen = best_arm
+    labels: dict[str, object] = {
+        "reachable": bool(reachable),
+        "collision_free": bool(feasible),
+        "arm": chosen,
+        "arms": feasible,
+        "reason": None
+        if feasible
+        else "; ".join(f"{arm}: {p.reason}" for arm, p in plans.items()) or "no arm",
+    }
+    if chosen is not None:
+        p = plans[chosen]
+        labels.update(
+            {
+                "flipped": p.flipped,
+                "tilt_deg": p.tilt_deg,
+                "tcp_wxyz_xyz": [round(float(v), 6) for v in p.T_robot_tcp_grasp.wxyz_xyz],
+                "q_grasp": [round(float(v), 6) for v in p.q_grasp],
+                "q_prepose": [round(float(v), 6) for v in p.q_prepose],
+            }
+        )
+    return labels
+
+
+def tcp_pose_from_labels(affordance: GraspAffordance, arm: Arm) -> SE3 | None:
+    """The TCP pose ``label_affordances`` chose for the grasp, if it chose ``arm``."""
+    labels = affordance.labels or {}
+    if labels.get("arm") != arm or "tcp_wxyz_xyz" not in labels:
+        return None
+    return SE3(np.asarray(labels["tcp_wxyz_xyz"], dtype=np.float64))
+
+
+__all__ = [
+    "DEFAULT_TILTS_DEG",
+    "SAFE_HEIGHT",
+    "GraspPlan",
+    "SeenObstacles",
+    "can_place",
+    "find_place_pose",
+    "grasp_variants",
+    "label_affordances",
+    "place_candidates",
+    "plan_grasp",
+    "prepose_of",
+    "tcp_pose_from_labels",
+]

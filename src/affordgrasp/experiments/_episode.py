@@ -1,0 +1,228 @@
+"""One episode of the paper's protocol in the simulated cell: clear a box of its objects.
+
+The robot side (perception, labels, selection, execution, failure memory) uses only what a real
+robot has. Simulator ground truth enters in two places, both the referee's: judging each
+execution (``judge``) and deciding that the box is empty, as the paper's referee did by looking.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from affordgrasp.affordances import GraspAffordance
+from affordgrasp.errors import InputError
+from affordgrasp.experiments._referee import judge
+from affordgrasp.experiments._results import EpisodeResult, GraspRecord
+from affordgrasp.io import SceneSpec
+from affordgrasp.perception import Segmentation, self_filter
+from affordgrasp.pipeline import Pipeline, PipelineConfig
+from affordgrasp.robot import Robot
+from affordgrasp.selection import FailureMemory, SelectionContext, get_policy
+
+Mode = Literal["autonomous"]
+MODES: tuple[str, ...] = ("autonomous",)
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeConfig:
+    """The paper's episode rules and how the robot looks at the box.
+
+    Attributes:
+        n_objects: Objects in the box (the paper: 6); user objects count towards it.
+        frames_per_look: Camera frames the temporal filter sees before each selection.
+        frame_interval_s: Robot time between two frames of a look, s.
+        max_failures: Cancel after this many failed grasp executions (the paper: 10).
+        max_sim_time_s: Cancel after this much robot time, s (the paper: 10 min).
+        settle_s: Robot time given to the scene after an execution before it is judged, s.
+        sleep: Let resting bodies sleep in the physics (woken by any contact): a pile at rest
+            costs nothing while the arm moves. Off reproduces the plain solver.
+        pipeline: Perception and affordance settings.
+    """
+
+    n_objects: int = 6
+    frames_per_look: int = 10
+    frame_interval_s: float = 0.05
+    max_failures: int = 10
+    max_sim_time_s: float = 600.0
+    settle_s: float = 0.5
+    sleep: bool = True
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+
+    def __post_init__(self) -> None:
+        if self.n_objects < 1 or self.frames_per_look < 1 or self.max_failures < 1:
+            raise InputError(
+                "EpisodeConfig needs n_objects, frames_per_look and max_failures >= 1, got "
+                f"{self.n_objects}, {self.frames_per_look}, {self.max_failures}"
+            )
+        if self.max_sim_time_s <= 0 or self.frame_interval_s < 0 or self.settle_s < 0:
+            raise InputError("EpisodeConfig times must be positive")
+
+
+# Spheres covering a hand, along its TCP's z axis (out of the palm): (offset m, radius m), from
+# the fingertips' reach in front of the TCP back to the wrist and forearm.
+_HAND_SPHERES = ((0.04, 0.09), (-0.04, 0.09), (-0.12, 0.09), (-0.22, 0.08), (-0.32, 0.08))
+
+
+def hand_spheres(robot: Robot) -> NDArray[np.float64]:
+    """(K, 4) spheres (centre m, radius m, robot frame) over both hands, from the robot's own
+    forward kinematics, for the self filter."""
+    out = []
+    for arm in robot.arms:
+        T = robot.tcp_pose(arm)
+        z = T.rotation()[:, 2]
+        out += [[*(T.translation + off * z), r] for off, r in _HAND_SPHERES]
+    return np.array(out, dtype=np.float64)
+
+
+@dataclass
+class Look:
+    """What the robot saw and decided before one execution (for reports and the console)."""
+
+    affordances: list[GraspAffordance]
+    segmentation: Segmentation | None
+    scene: SceneSpec
+    rgb: object | None
+    chosen: GraspAffordance | None
+
+
+def run_episode(
+    *,
+    seed: int,
+    mode: str = "autonomous",
+    policy: str = "clearance",
+    objects: Sequence[str | Path] = (),
+    config: EpisodeConfig | None = None,
+    on_grasp: Callable[[GraspRecord], None] | None = None,
+    on_look: Callable[[Look], None] | None = None,
+    on_start: Callable[[object], None] | None = None,
+) -> EpisodeResult:
+    """Run one episode: build and settle a seeded scene, then look, select, execute, judge
+    until the box is empty or a cancel rule fires.
+
+    Args:
+        seed: Seeds the objects, the pile, the camera noise and the robot's random choices.
+        mode: Operational mode; "autonomous" (a selection policy decides).
+        policy: Registered selection policy (``affordgrasp.selection.policy_names()``).
+        objects: User object files (OBJ, STL, URDF); generated objects fill up to n_objects.
+        config: Episode rules.
+        on_grasp: Called with each judged execution as it happens.
+        on_look: Called with what the robot saw before each selection.
+        on_start: Called with the settled cell before the first look (pictures, recorders).
+    """
+    from affordgrasp.execution import ArmKinematics, GraspExecutor, label_affordances
+    from affordgrasp.execution._feasibility import SeenObstacles
+    from affordgrasp.sim.cell import CellConfig, build_scene
+    from affordgrasp.sim.objects import generate_objects, load_object
+    from affordgrasp.sim.sim_robot import SimRobot
+
+    if mode not in MODES:
+        raise InputError(f"unknown mode {mode!r}; this build runs {', '.join(MODES)}")
+    cfg = config if config is not None else EpisodeConfig()
+    selection = get_policy(policy)
+    wall0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    specs = [load_object(f).renamed(f"user{i}_{Path(f).stem}") for i, f in enumerate(objects)]
+    if len(specs) < cfg.n_objects:
+        specs += generate_objects(rng, cfg.n_objects - len(specs))
+    cell, _ = build_scene(specs, seed=rng, config=CellConfig(robot=True))
+    if cfg.sleep:
+        cell.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+    if on_start is not None:
+        on_start(cell)
+    robot = SimRobot(cell, camera_noise_seed=seed)
+    kinematics = ArmKinematics({"source": cell.source_box, "target": cell.target_box})
+    executor = GraspExecutor(robot, kinematics)
+    memory = FailureMemory()
+    grasps: list[GraspRecord] = []
+    # Referee: the objects that count are those that settled in the source box.
+    total = sum(s.in_box for s in cell.object_states())
+    canceled: str | None = None
+    t0 = robot.time()
+    while True:
+        states = cell.object_states()  # referee's view, ground truth
+        if not any(s.in_box for s in states):
+            break
+        failures = sum(not g.success for g in grasps)
+        if failures >= cfg.max_failures:
+            canceled = f"{cfg.max_failures} failed grasps"
+            break
+        if robot.time() - t0 >= cfg.max_sim_time_s:
+            canceled = f"{cfg.max_sim_time_s / 60:.0f} minutes of simulated time"
+            break
+        # Look: the temporal filter over a burst of frames from where the head is now.
+        # The robot's own hands are filtered out of every frame (self filter).
+        first = robot.capture()
+        scene = SceneSpec(first.T_robot_camera, cell.source_box, first.intrinsics)
+        pipeline = Pipeline(scene, config=cfg.pipeline, seed=seed * 1000 + len(grasps))
+        spheres = hand_spheres(robot)
+        result = pipeline.process(self_filter(first.cloud_camera, first.T_robot_camera, spheres))
+        rgb = first.rgb
+        for _ in range(cfg.frames_per_look - 1):
+            robot.wait(cfg.frame_interval_s)
+            frame = robot.capture()
+            cloud = self_filter(frame.cloud_camera, frame.T_robot_camera, spheres)
+            result = pipeline.process(cloud)
+            rgb = frame.rgb
+        seg = result.segmentation
+        obstacles = None if seg is None else SeenObstacles(seg.cloud.points, seg.labels)
+        labelled = label_affordances(
+            result.affordances,
+            kinematics,
+            q_current={arm: robot.arm_joint_positions(arm) for arm in robot.arms},
+            obstacles=obstacles,
+            target_box=cell.target_box,
+        )
+        chosen = selection.select(labelled, SelectionContext(cell.source_box, memory, seg))
+        if on_look is not None:
+            on_look(Look(labelled, seg, scene, rgb, chosen))
+        if chosen is None or not chosen.labels or chosen.labels.get("arm") is None:
+            canceled = "no reachable affordance"
+            break
+        arm = chosen.labels["arm"]
+        before = cell.object_states()
+        report = executor.execute(chosen, arm, target_box=cell.target_box, obstacles=obstacles)
+        robot.wait(cfg.settle_s)
+        verdict = judge(before, cell.object_states(), robot_reason=report.reason)
+        if report.outcome_hint != "placed":
+            # The robot's own account: it knows it did not place anything.
+            memory.record(chosen.T_robot_grasp, report.reason or "failed")
+        record = GraspRecord(
+            index=len(grasps),
+            affordance=chosen.to_dict(),
+            arm=arm,
+            success=verdict.success,
+            reason=verdict.reason,
+            objects_placed=verdict.objects_placed,
+            phase_reached=str(report.phase_reached),
+            sim_time_s=robot.time() - t0,
+            duration_s=report.duration_s,
+        )
+        grasps.append(record)
+        if on_grasp is not None:
+            on_grasp(record)
+    final = cell.object_states()
+    cleared = sum(s.in_target for s in final)
+    ok = sum(g.success for g in grasps)
+    return EpisodeResult(
+        mode=mode,
+        seed=seed,
+        policy=policy,
+        objects_total=total,
+        objects_cleared=cleared,
+        grasp_executions=len(grasps),
+        successful_grasps=ok,
+        failed_grasps=len(grasps) - ok,
+        sim_time_s=robot.time() - t0,
+        wall_time_s=time.perf_counter() - wall0,
+        canceled=canceled,
+        grasps=grasps,
+        objects=[s.to_dict() for s in final],
+    )

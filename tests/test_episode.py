@@ -1,0 +1,93 @@
+"""Episodes of the paper's protocol in the simulated cell, end to end."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import trimesh
+
+from affordgrasp.cli import main
+from affordgrasp.errors import InputError
+from affordgrasp.experiments import EpisodeConfig, judge, run_episode
+
+RESULT_FIELDS = {
+    "mode",
+    "seed",
+    "policy",
+    "objects_total",
+    "objects_cleared",
+    "grasp_executions",
+    "successful_grasps",
+    "failed_grasps",
+    "sim_time_s",
+    "wall_time_s",
+    "canceled",
+    "grasps",
+}
+
+
+@pytest.fixture
+def easy_object(tmp_path: Path) -> str:
+    """A 20 cm bar, 4.5 cm square: the easiest thing to pick out of a box."""
+    path = tmp_path / "bar.stl"
+    trimesh.creation.box([0.2, 0.045, 0.045]).export(path)
+    return str(path)
+
+
+def test_an_episode_with_one_easy_object_clears_it(tmp_path: Path, easy_object: str) -> None:
+    """`affordgrasp run` with a single easy object places it in the target box and writes a
+    complete RESULT.json."""
+    out = tmp_path / "result.json"
+    code = main(
+        ["run", "--seed", "3", "--objects", easy_object, "--n-objects", "1", "--out", str(out)]
+    )
+    assert code == 0
+    doc = json.loads(out.read_text())
+    assert set(doc) >= RESULT_FIELDS
+    assert doc["objects_total"] == 1
+    assert doc["objects_cleared"] == 1
+    assert doc["canceled"] is None
+    assert doc["successful_grasps"] >= 1
+    assert doc["grasps"][-1]["outcome"] == "success"
+    assert doc["grasp_executions"] == doc["successful_grasps"] + doc["failed_grasps"]
+
+
+def test_unknown_mode_and_policy_are_refused() -> None:
+    """A mode or policy that does not exist raises InputError naming the choices."""
+    with pytest.raises(InputError, match="mode"):
+        run_episode(seed=0, mode="telepathic")
+    with pytest.raises(InputError, match="highest"):
+        run_episode(seed=0, policy="nope")
+
+
+def test_episode_rules_are_validated() -> None:
+    """Nonsense episode rules are rejected where they are built."""
+    with pytest.raises(InputError):
+        EpisodeConfig(n_objects=0)
+    with pytest.raises(InputError):
+        EpisodeConfig(max_sim_time_s=-1)
+
+
+def test_the_referee_counts_only_objects_that_reach_the_target_box() -> None:
+    """Success iff an object newly arrived in the target box; an object left in neither box is
+    'dropped outside'; otherwise the robot's own reason stands."""
+    import numpy as np
+
+    from affordgrasp.sim.cell import ObjectState
+
+    def state(name: str, com: tuple[float, float, float], box: bool, target: bool) -> ObjectState:
+        c = np.array(com)
+        return ObjectState(
+            name, "pipe", c, np.array([1.0, 0, 0, 0]), c, c - 0.01, c + 0.01, box, target, 0.0
+        )
+
+    before = [state("a", (0.6, 0, 0.85), True, False)]
+    placed = [state("a", (0.45, -0.6, 0.82), False, True)]
+    dropped = [state("a", (0.3, 0.3, 0.02), False, False)]
+    still = [state("a", (0.6, 0, 0.85), True, False)]
+    assert judge(before, placed, robot_reason=None).success
+    assert judge(before, dropped, robot_reason=None).reason == "dropped outside"
+    assert judge(before, still, robot_reason="missed").reason == "missed"
+    assert judge(before, still, robot_reason=None).reason == "slipped"

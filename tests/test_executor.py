@@ -1,0 +1,370 @@
+"""The grasp executor on the simulated ARMAR-6: real physics, one pipe in the source box.
+
+Ground truth (object poses, contacts) is used here only to set the scene up and to judge what
+happened; the executor itself sees joint positions, the wrist F/T sensor and hand closure.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+pytest.importorskip("mink")
+pytest.importorskip("armar")
+
+from affordgrasp.affordances import GraspAffordance, grasp_frame  # noqa: E402
+from affordgrasp.execution import (  # noqa: E402
+    ArmKinematics,
+    ExecutionReport,
+    ExecutorConfig,
+    GraspExecutor,
+    Phase,
+    label_affordances,
+)
+from affordgrasp.geometry import SE3, quaternion_from_matrix  # noqa: E402
+from affordgrasp.io import SceneSpec  # noqa: E402
+from affordgrasp.pipeline import Pipeline  # noqa: E402
+from affordgrasp.sim.cell import Cell, CellConfig  # noqa: E402
+from affordgrasp.sim.objects import ObjectSpec, Part, body_name  # noqa: E402
+from affordgrasp.sim.sim_robot import SimRobot  # noqa: E402
+
+pytestmark = pytest.mark.sim
+
+ARM = "right"
+OTHER = "left"
+PIPE_RADIUS = 0.03
+# Where the test lays the pipe: along the robot's x, left of the box centre, on the floor.
+PIPE_XY = (0.62, 0.08)
+
+
+def _pipe(radius: float = PIPE_RADIUS, wall: float = 0.004, length: float = 0.16) -> ObjectSpec:
+    """A hollow PVC pipe along its z axis: a ring of 12 boxes, as the object generator builds."""
+    n = 12
+    parts = []
+    for k in range(n):
+        a = 2 * np.pi * k / n
+        r = radius - wall / 2
+        c, s = np.cos(a), np.sin(a)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        half_w = radius * np.tan(np.pi / n)
+        parts.append(
+            Part(
+                "box",
+                (wall / 2, half_w, length / 2),
+                (r * c, r * s, 0.0),
+                tuple(quaternion_from_matrix(R)),  # type: ignore[arg-type]
+            )
+        )
+    return ObjectSpec(
+        name="pipe",
+        kind="pipe",
+        parts=tuple(parts),
+        mass=0.25,
+        friction=0.6,
+        color=(0.85, 0.42, 0.12, 1.0),
+        source="test",
+    )
+
+
+@dataclass
+class World:
+    cell: Cell
+    robot: SimRobot
+    kinematics: ArmKinematics
+    executor: GraspExecutor
+    snapshot: np.ndarray
+    grasp: GraspAffordance
+    pipe_geoms: np.ndarray
+    hand_geoms: np.ndarray  # the executing arm's hand and links, in the cell's model
+    notes: dict[str, float] = field(default_factory=dict)
+
+    def restore(self) -> None:
+        """Back to the settled scene with the robot at home (test set-up, not robot action)."""
+        m, d = self.cell.model, self.cell.data
+        mujoco.mj_setState(m, d, self.snapshot, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(m, d)
+
+    def pipe_state(self) -> tuple[np.ndarray, bool, bool]:
+        """Ground truth: the pipe's centre of mass, in the source box, in the target box."""
+        s = self.cell.object_states()[0]
+        return s.com, s.in_box, s.in_target
+
+    def hand_touches_pipe(self) -> bool:
+        d = self.cell.data
+        for c in d.contact[: d.ncon]:
+            g1, g2 = c.geom1, c.geom2
+            if (self.hand_geoms[g1] and self.pipe_geoms[g2]) or (
+                self.hand_geoms[g2] and self.pipe_geoms[g1]
+            ):
+                return True
+        return False
+
+    def first_contact_of_hand(self) -> Callable[[], str | None]:
+        """Names of what the hand or arm touches now (ground truth), or None."""
+
+        def probe() -> str | None:
+            m, d = self.cell.model, self.cell.data
+            for c in d.contact[: d.ncon]:
+                g1, g2 = int(c.geom1), int(c.geom2)
+                if self.hand_geoms[g1] != self.hand_geoms[g2]:
+                    other = g2 if self.hand_geoms[g1] else g1
+                    return str(m.geom(other).name)
+            return None
+
+        return probe
+
+
+def _lay_pipe(cell: Cell, xy: tuple[float, float], *, target: bool = False) -> None:
+    """Test set-up, as a person would: lay the pipe along x on the floor of the source (or the
+    target) box at ``xy``."""
+    m, d = cell.model, cell.data
+    body = m.body(body_name(cell.objects[0])).id
+    qadr = m.jnt_qposadr[m.body_jntadr[body]]
+    vadr = m.jnt_dofadr[m.body_jntadr[body]]
+    R_robot_pipe = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # axis -> x
+    box = cell.target_box if target else cell.source_box
+    d.qpos[qadr : qadr + 3] = [xy[0], xy[1], box.floor_z + PIPE_RADIUS + 0.002]
+    d.qpos[qadr + 3 : qadr + 7] = quaternion_from_matrix(R_robot_pipe)
+    d.qvel[vadr : vadr + 6] = 0.0
+    mujoco.mj_forward(m, d)
+    assert cell.settle(max_time=1.0).settled
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    rng = np.random.default_rng(0)
+    cell = Cell([_pipe()], config=CellConfig(robot=True))
+    cell.drop_objects(rng)
+    _lay_pipe(cell, PIPE_XY)
+    robot = SimRobot(cell, camera_noise_seed=1)
+    kinematics = ArmKinematics({"source_box": cell.source_box, "target_box": cell.target_box})
+    executor = GraspExecutor(robot, kinematics)
+    m = cell.model
+    snapshot = np.zeros(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION))
+    mujoco.mj_getState(m, cell.data, snapshot, mujoco.mjtState.mjSTATE_INTEGRATION)
+    # Ground-truth grasp for the tests that are about execution, not perception: the centre
+    # 1 cm below the pipe's top, fingers closing across it.
+    state = cell.object_states()[0]
+    top = float(state.aabb_max[2])
+    T = grasp_frame(
+        np.array([state.com[0], state.com[1], top - 0.01]),
+        np.array([0.0, 0.0, -1.0]),
+        np.array([0.0, 1.0, 0.0]),
+    )
+    grasp = GraspAffordance(T, width=2 * PIPE_RADIUS + 0.01)
+    body_names = [
+        mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(b)) or "" for b in m.geom_bodyid
+    ]
+    pipe_geoms = np.array([n == body_name(cell.objects[0]) for n in body_names])
+    hand_geoms = np.array([n.startswith(f"armar6/{ARM}_") for n in body_names])
+    return World(cell, robot, kinematics, executor, snapshot, grasp, pipe_geoms, hand_geoms)
+
+
+def _assert_recovered(
+    world: World,
+    report: ExecutionReport,
+    q_initial: np.ndarray,
+    q_initial_other: np.ndarray | None = None,
+) -> None:
+    robot = world.robot
+    assert report.returned
+    assert robot.hand_command(ARM) == 0.0
+    assert robot.hand_closure(ARM) < 0.1, "the hand should be open"
+    error = np.max(np.abs(robot.arm_joint_positions(ARM) - q_initial))
+    assert error < 0.02, f"arm {error:.4f} rad from its initial pose"
+    if q_initial_other is not None:
+        other = np.max(np.abs(robot.arm_joint_positions(OTHER) - q_initial_other))
+        assert other < 0.02, f"the idle arm is {other:.4f} rad from its initial pose"
+    assert not world.hand_touches_pipe(), "the pipe is still in the hand"
+    com, _, _ = world.pipe_state()
+    assert np.linalg.norm(com - robot.tcp_pose(ARM).translation) > 0.15
+
+
+def test_pick_and_place_from_the_pipeline_puts_the_pipe_in_the_target_box(world: World) -> None:
+    """Head-camera frames -> pipeline -> labels -> executor: the pipe ends in the target box,
+    the hand open, the arm back home; a pick-and-place takes 10-20 s simulated."""
+    world.restore()
+    robot, cell = world.robot, world.cell
+    frames = [robot.capture() for _ in range(5)]
+    pipeline = Pipeline(SceneSpec(frames[0].T_robot_camera, cell.source_box, frames[0].intrinsics))
+    for frame in frames:
+        result = pipeline.process(frame.cloud_camera)
+    q_now = {arm: robot.arm_joint_positions(arm) for arm in robot.arms}
+    labelled = label_affordances(result.affordances, world.kinematics, q_current=q_now)
+    feasible = [a for a in labelled if a.labels and a.labels["collision_free"]]
+    assert feasible, [a.labels for a in labelled]
+    best = max(feasible, key=lambda a: a.score)
+    arm = best.labels["arm"]  # type: ignore[index]
+    phases: list[Phase] = []
+    q_initial = robot.arm_joint_positions(arm)
+    wall0 = time.perf_counter()
+    report = world.executor.execute(best, arm, target_box=cell.target_box, on_phase=phases.append)
+    wall = time.perf_counter() - wall0
+    print(f"\npick-and-place: {report.duration_s:.2f} s simulated, {wall:.2f} s wall")
+    assert report.placed and report.reason is None, report.detail
+    assert phases == [
+        Phase.PRE_POSE,
+        Phase.APPROACH,
+        Phase.CLOSE,
+        Phase.LIFT,
+        Phase.TRANSPORT,
+        Phase.RELEASE,
+        Phase.RETURN,
+    ]
+    robot.wait(1.0)  # let the pipe come to rest
+    _, in_source, in_target = world.pipe_state()
+    assert in_target and not in_source
+    assert report.returned
+    assert np.max(np.abs(robot.arm_joint_positions(arm) - q_initial)) < 0.02
+    assert robot.hand_closure(arm) < 0.1
+    assert 8.0 < report.duration_s < 20.0
+    assert cell.warnings() == {}
+
+
+@dataclass
+class Approach:
+    """What the approach did, seen from outside (ground truth and the wrist sensor)."""
+
+    first_contact: np.ndarray | None = None  # TCP at the first true contact of hand or arm
+    touched: str | None = None  # what it touched first
+    end: np.ndarray | None = None  # TCP when CLOSE began
+    max_force_change: float = 0.0  # N, wrist force change from the start of the approach
+
+
+def _run_watching_contact(
+    world: World, grasp: GraspAffordance, executor: GraspExecutor
+) -> tuple[ExecutionReport, Approach]:
+    """Execute, recording what happened during the approach."""
+    robot = world.robot
+    probe = world.first_contact_of_hand()
+    seen = Approach()
+    state: dict[str, object] = {"phase": None, "f0": None}
+
+    def on_tick(r: SimRobot) -> None:
+        if state["phase"] != Phase.APPROACH:
+            return
+        f = r.wrist_wrench(ARM)[:3]
+        if state["f0"] is None:
+            state["f0"] = f
+        change = float(np.linalg.norm(f - state["f0"]))  # type: ignore[operator]
+        seen.max_force_change = max(seen.max_force_change, change)
+        if seen.first_contact is None:
+            what = probe()
+            if what is not None:
+                seen.first_contact, seen.touched = r.tcp_pose(ARM).translation.copy(), what
+
+    def on_phase(phase: Phase) -> None:
+        state["phase"] = phase
+        if phase == Phase.CLOSE:
+            seen.end = robot.tcp_pose(ARM).translation.copy()
+
+    remove = robot.add_tick_callback(on_tick)
+    try:
+        report = executor.execute(grasp, ARM, target_box=world.cell.target_box, on_phase=on_phase)
+    finally:
+        remove()
+    return report, seen
+
+
+def test_guarded_approach_stops_within_5mm_of_touching_the_object(world: World) -> None:
+    """Descending onto the pipe, the hand stops within 5 mm of its first (true) contact."""
+    world.restore()
+    report, seen = _run_watching_contact(world, world.grasp, world.executor)
+    assert report.contact, "the wrist F/T sensor should have felt the pipe"
+    assert seen.first_contact is not None and seen.end is not None
+    assert "obj/pipe" in str(seen.touched)
+    travel = float(np.linalg.norm(seen.end - seen.first_contact))
+    assert travel <= 0.005, f"stopped {travel * 1000:.1f} mm after the first contact"
+    assert report.placed, report.detail
+
+
+def test_guarded_approach_stops_on_the_box_floor_and_then_misses(world: World) -> None:
+    """With the source box emptied, a grasp 1 cm over its floor, aiming 2 cm into it, touches
+    the floor and stops within 5 mm of that first contact (by force, or where the self-model
+    says the arm would hit the box), pressing with less than 20 N; the hand closes on nothing
+    and the robot reports "missed"."""
+    world.restore()
+    _lay_pipe(world.cell, world.cell.target_box.center[:2], target=True)
+    floor = world.cell.source_box.floor_z
+    T = world.grasp.T_robot_grasp
+    grasp = world.grasp.with_(
+        T_robot_grasp=SE3.from_rotation_and_translation(T.rotation(), [*PIPE_XY, floor + 0.01])
+    )
+    executor = GraspExecutor(
+        world.robot, world.kinematics, config=ExecutorConfig(floor_clearance=-0.02)
+    )
+    q_initial = world.robot.arm_joint_positions(ARM)
+    report, seen = _run_watching_contact(world, grasp, executor)
+    assert seen.first_contact is not None and seen.end is not None, "never touched the floor"
+    assert "source_box/floor" in str(seen.touched), seen.touched
+    travel = float(np.linalg.norm(seen.end - seen.first_contact))
+    assert travel <= 0.005, f"stopped {travel * 1000:.1f} mm after touching the floor"
+    assert seen.max_force_change < 20.0, f"pressed with {seen.max_force_change:.1f} N"
+    assert report.reason == "missed" and report.phase_reached == Phase.LIFT
+    assert not report.aborted and report.outcome_hint == "failed"
+    _assert_recovered(world, report, q_initial)
+
+
+ABORTS = [
+    (Phase.PRE_POSE, 1.0),
+    (Phase.APPROACH, 1.0),
+    (Phase.CLOSE, 0.3),
+    (Phase.LIFT, 0.5),
+    (Phase.TRANSPORT, 1.0),
+]
+
+
+@pytest.mark.parametrize(("phase", "after"), ABORTS, ids=[str(p) for p, _ in ABORTS])
+def test_abort_in_each_phase_opens_the_hand_and_returns_to_the_initial_pose(
+    world: World, phase: Phase, after: float
+) -> None:
+    """An abort ``after`` s into ``phase`` is reported with that phase; the hand ends open,
+    the arm at its initial joint positions, the pipe out of the hand."""
+    world.restore()
+    robot = world.robot
+    trigger = {"t": np.inf}
+
+    def on_phase(p: Phase) -> None:
+        if p == phase:
+            trigger["t"] = robot.time() + after
+
+    q_initial = robot.arm_joint_positions(ARM)
+    q_initial_other = robot.arm_joint_positions(OTHER)
+    report = world.executor.execute(
+        world.grasp,
+        ARM,
+        target_box=world.cell.target_box,
+        abort=lambda: robot.time() >= trigger["t"],
+        on_phase=on_phase,
+    )
+    assert report.aborted and report.reason == "aborted" and report.outcome_hint == "aborted"
+    assert report.phase_reached == phase
+    kinds = [e.kind for e in report.events]
+    assert "abort" in kinds and kinds[-1] == "returned"
+    robot.wait(0.5)
+    _assert_recovered(world, report, q_initial, q_initial_other)
+
+
+def test_an_unreachable_grasp_fails_before_the_arm_moves(world: World) -> None:
+    """A grasp 1.5 m away is "unreachable" in PRE_POSE; the arm stays where it was."""
+    world.restore()
+    robot = world.robot
+    T = SE3.from_rotation_and_translation(world.grasp.T_robot_grasp.rotation(), [2.1, 0.0, 1.0])
+    q_initial = robot.arm_joint_positions(ARM)
+    tcp_initial = robot.tcp_pose(ARM).translation
+    report = world.executor.execute(
+        world.grasp.with_(T_robot_grasp=T), ARM, target_box=world.cell.target_box
+    )
+    assert report.reason == "unreachable" and report.phase_reached == Phase.PRE_POSE
+    assert not report.aborted and "reach" in (report.detail or "")
+    assert np.max(np.abs(robot.arm_joint_positions(ARM) - q_initial)) < 0.02
+    assert np.linalg.norm(robot.tcp_pose(ARM).translation - tcp_initial) < 0.005

@@ -1,0 +1,277 @@
+"""The robot's self-model: forward and inverse kinematics (mink), collisions, feasibility labels."""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+pytest.importorskip("mink")
+pytest.importorskip("armar")
+
+from affordgrasp.affordances import GraspAffordance, grasp_frame
+from affordgrasp.errors import InputError
+from affordgrasp.execution import (
+    ArmKinematics,
+    SeenObstacles,
+    grasp_variants,
+    label_affordances,
+)
+from affordgrasp.execution._kinematics import R_FLIP_Z, rotation_angle
+from affordgrasp.geometry import SE3, BoxSpec
+from affordgrasp.sim.cell import DEFAULT_SOURCE_BOX, DEFAULT_TARGET_BOX
+
+pytestmark = pytest.mark.sim
+
+# Top-down grasp: approach (TCP z) along robot -z, closing (TCP x) along robot +x.
+R_TOP_DOWN = np.diag([1.0, -1.0, -1.0])
+
+
+def _Rz(deg: float) -> np.ndarray:
+    a = np.deg2rad(deg)
+    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+
+
+def _top_down(position: tuple[float, float, float], yaw_deg: float) -> SE3:
+    return SE3.from_rotation_and_translation(_Rz(yaw_deg) @ R_TOP_DOWN, position)
+
+
+@pytest.fixture(scope="module")
+def kin() -> ArmKinematics:
+    return ArmKinematics({"source_box": DEFAULT_SOURCE_BOX, "target_box": DEFAULT_TARGET_BOX})
+
+
+# Poses 10-20 cm above the source box's rim, fingers across the box (yaw 90°) or diagonal,
+# each with the arm on its side.
+ABOVE_BOX = [
+    ((x, y, z), yaw, "right" if y < 0 else "left")
+    for x in (0.52, 0.62, 0.72)
+    for y in (-0.15, 0.15)
+    for z in (1.12, 1.2)
+    for yaw in (45.0, 90.0)
+]
+
+
+def test_fk_of_ik_is_the_target_within_1mm_and_1deg_above_the_box(kin: ArmKinematics) -> None:
+    """Every pose above the box is solved within joint limits; FK of the solution is the
+    (possibly 180°-turned) target within 1 mm and 1°; one solve takes a few ms."""
+    times = []
+    for position, yaw, arm in ABOVE_BOX:
+        T = _top_down(position, yaw)
+        t0 = time.perf_counter()
+        r = kin.solve_ik(arm, T, q_seed=kin.home(arm), symmetric=True)
+        times.append(time.perf_counter() - t0)
+        assert r.success, f"{arm} arm cannot reach {position} at yaw {yaw}: {r.reason}"
+        assert kin.within_limits(arm, r.q)
+        T_fk = kin.fk(arm, r.q)
+        assert np.linalg.norm(T_fk.translation - T.translation) < 1e-3
+        R_wanted = T.rotation() @ (R_FLIP_Z if r.flipped else np.eye(3))
+        assert np.rad2deg(rotation_angle(T_fk.rotation(), R_wanted)) < 1.0
+        assert r.position_error_m < 1e-3 and r.rotation_error_rad < np.deg2rad(1.0)
+    assert np.median(times) < 0.01, f"median IK time {np.median(times) * 1000:.1f} ms"
+
+
+def test_poses_far_away_are_unreachable(kin: ArmKinematics) -> None:
+    """Poses 1.5 m from the box, or behind the robot, fail with a reason; q stays finite."""
+    for position in ((2.1, 0.0, 1.0), (0.6, -1.9, 1.0), (-1.2, 0.0, 2.5)):
+        for arm in ("right", "left"):
+            r = kin.solve_ik(arm, _top_down(position, 0.0), q_seed=kin.home(arm), symmetric=True)
+            assert not r.success
+            assert r.reason is not None and "reach" in r.reason
+            assert np.all(np.isfinite(r.q))
+
+
+def test_symmetric_ik_takes_the_turned_grasp_when_only_that_one_is_reachable(
+    kin: ArmKinematics,
+) -> None:
+    """Fingers pointing back at the robot are out of the right arm's reach; the same grasp
+    turned 180° about its approach axis is solved instead, and says so."""
+    T = _top_down((0.62, -0.1, 1.1), 180.0)
+    plain = kin.solve_ik("right", T, q_seed=kin.home("right"))
+    turned = kin.solve_ik("right", T, q_seed=kin.home("right"), symmetric=True)
+    assert not plain.success
+    assert turned.success and turned.flipped
+    np.testing.assert_allclose(turned.T_robot_tcp.rotation(), T.rotation() @ R_FLIP_Z, atol=1e-9)
+    fk = kin.fk("right", turned.q)
+    assert rotation_angle(fk.rotation(), T.rotation() @ R_FLIP_Z) < np.deg2rad(1.0)
+
+
+def test_home_is_free_and_a_hand_in_a_box_wall_collides(kin: ArmKinematics) -> None:
+    """At home neither arm touches anything; a TCP 2 cm inside the source box's front wall puts
+    the hand into it, found with and without IK."""
+    for arm in ("right", "left"):
+        assert kin.collisions(arm, kin.home(arm)) == ()
+    wall_x = DEFAULT_SOURCE_BOX.center[0] + DEFAULT_SOURCE_BOX.size[0] / 2
+    T = _top_down((wall_x + 0.005, -0.1, 0.95), 90.0)
+    hits = kin.hand_collisions("right", T)
+    assert any("source_box/wall_front" in c.geom2 for c in hits)
+    r = kin.solve_ik("right", T, q_seed=kin.home("right"))
+    assert r.success
+    contacts = kin.collisions("right", r.q)
+    assert any("source_box/wall_front" in c.geom2 for c in contacts)
+    assert all(c.distance < 0 for c in contacts)
+
+
+def test_a_hand_inside_the_other_arm_is_a_self_collision(kin: ArmKinematics) -> None:
+    """The right hand put where the left hand is (left arm at home) collides with the left arm."""
+    T_left = kin.fk("left", kin.home("left"))
+    T = SE3.from_rotation_and_translation(T_left.rotation(), T_left.translation - [0, 0.05, 0])
+    r = kin.solve_ik("right", T, q_seed=kin.home("right"), symmetric=True)
+    assert r.success
+    contacts = kin.collisions("right", r.q, q_other=kin.home("left"))
+    assert any(c.geom2.startswith("left_") for c in contacts), contacts
+
+
+def test_grasp_variants_keep_the_centre_and_turn_about_approach_and_palm_axes() -> None:
+    """Variants share the grasp centre; the flip turns x and y, the tilts turn about y."""
+    T = _top_down((0.6, 0.0, 0.9), 30.0)
+    variants = grasp_variants(T, (0.0, 20.0))
+    assert [(f, t) for _, f, t in variants] == [
+        (False, 0.0),
+        (True, 0.0),
+        (False, 20.0),
+        (True, 20.0),
+    ]
+    for V, flipped, tilt in variants:
+        np.testing.assert_allclose(V.translation, T.translation)
+        R_rel = T.rotation().T @ V.rotation()
+        expected_y = np.array([0.0, -1.0 if flipped else 1.0, 0.0])
+        np.testing.assert_allclose(R_rel[:, 1], expected_y, atol=1e-12)
+        assert np.rad2deg(np.arccos(np.clip(abs(R_rel[2, 2]), -1, 1))) == pytest.approx(tilt)
+
+
+def _affordance(
+    position: tuple[float, float, float], closing: tuple[float, float, float]
+) -> GraspAffordance:
+    T = grasp_frame(np.asarray(position), np.array([0.0, 0.0, -1.0]), np.asarray(closing))
+    return GraspAffordance(T, width=0.06)
+
+
+def test_labels_mark_above_box_reachable_far_unreachable_and_wall_colliding(
+    kin: ArmKinematics,
+) -> None:
+    """Above the box: reachable and collision-free, with the arm on its side; 1.5 m away:
+    unreachable by both arms; in the front wall: reachable but not collision-free."""
+    wall_x = DEFAULT_SOURCE_BOX.center[0] + DEFAULT_SOURCE_BOX.size[0] / 2
+    affordances = [
+        _affordance((0.62, -0.12, 1.12), (0.0, 1.0, 0.0)),
+        _affordance((0.62, 0.12, 1.12), (0.0, 1.0, 0.0)),
+        _affordance((2.1, 0.0, 1.0), (0.0, 1.0, 0.0)),
+        _affordance((wall_x + 0.005, -0.1, 0.95), (0.0, 1.0, 0.0)),
+    ]
+    q = {arm: kin.home(arm) for arm in ("right", "left")}
+    right, left, far, wall = label_affordances(affordances, kin, q_current=q)
+    for a, arm in ((right, "right"), (left, "left")):
+        assert a.labels is not None
+        assert a.labels["reachable"] and a.labels["collision_free"], a.labels["reason"]
+        assert a.labels["arm"] == arm and arm in a.labels["arms"]
+        assert a.labels["reason"] is None
+        T_tcp = SE3(np.asarray(a.labels["tcp_wxyz_xyz"]))
+        T_fk = kin.fk(arm, a.labels["q_grasp"])
+        assert np.linalg.norm(T_fk.translation - T_tcp.translation) < 1e-3
+        T_pre = kin.fk(arm, a.labels["q_prepose"])
+        np.testing.assert_allclose(T_pre.translation - T_tcp.translation, [0, 0, 0.12], atol=1e-3)
+    assert far.labels is not None
+    assert not far.labels["reachable"] and far.labels["arm"] is None and far.labels["arms"] == []
+    assert "reach" in far.labels["reason"]
+    assert wall.labels is not None
+    assert not wall.labels["collision_free"] and "wall_front" in wall.labels["reason"]
+    with pytest.raises(InputError, match="left"):
+        label_affordances(affordances, kin, q_current={"right": q["right"]})
+
+
+def test_labelling_30_affordances_takes_less_than_a_second(kin: ArmKinematics) -> None:
+    """30 grasps spread over the box (heights, positions, closing directions) in < 1 s."""
+    rng = np.random.default_rng(4)
+    affordances = []
+    for _ in range(30):
+        a = rng.uniform(0, np.pi)
+        position = (rng.uniform(0.45, 0.8), rng.uniform(-0.25, 0.25), rng.uniform(0.83, 1.0))
+        affordances.append(_affordance(position, (np.cos(a), np.sin(a), 0.0)))
+    q = {arm: kin.home(arm) for arm in ("right", "left")}
+    t0 = time.process_time()  # this process's CPU time: other jobs on the machine do not count
+    labelled = label_affordances(affordances, kin, q_current=q)
+    elapsed = time.process_time() - t0
+    assert len(labelled) == 30 and all(a.labels is not None for a in labelled)
+    assert elapsed < 1.0, f"labelling took {elapsed:.2f} s"
+
+
+def test_joint_path_goes_around_the_box_walls_when_the_straight_one_collides(
+    kin: ArmKinematics,
+) -> None:
+    """From a grasp deep in the source box to a release pose over the target box, the straight
+    joint-space segment hits a wall; the planned path is collision-free from end to end."""
+    grasp = _affordance((0.62, 0.08, 0.86), (0.0, 1.0, 0.0)).T_robot_grasp
+    ik_a = kin.solve_ik("right", grasp, q_seed=kin.home("right"), avoid_collisions=True)
+    place = _top_down((0.45, -0.62, DEFAULT_TARGET_BOX.top_z + 0.04), 0.0)
+    ik_b = kin.solve_ik("right", place, q_seed=kin.home("right"), avoid_collisions=True)
+    assert ik_a.success and not ik_a.contacts and ik_b.success and not ik_b.contacts
+    assert not kin.segment_free("right", ik_a.q, ik_b.q)
+    path = kin.plan_joint_path("right", ik_a.q, ik_b.q)
+    assert path is not None and len(path) >= 3
+    np.testing.assert_allclose(path[0], ik_a.q)
+    np.testing.assert_allclose(path[-1], ik_b.q)
+    for a, b in itertools.pairwise(path):
+        assert kin.segment_free("right", a, b)
+        assert kin.within_limits("right", b)
+    again = kin.plan_joint_path("right", ik_a.q, ik_b.q)
+    assert again is not None and np.array_equal(again, path), "planning must be repeatable"
+
+
+def test_seen_points_in_the_way_of_the_hand_make_a_grasp_not_collision_free(
+    kin: ArmKinematics,
+) -> None:
+    """A block of seen points where the wrist passes on the way down makes the grasp
+    infeasible; the same points far away, or the grasped object's own top, do not."""
+    a = _affordance((0.62, 0.05, 0.9), (0.0, 1.0, 0.0)).with_(segment=3)
+    q = {arm: kin.home(arm) for arm in ("right", "left")}
+    rng = np.random.default_rng(0)
+    block = rng.uniform(-0.02, 0.02, size=(300, 3))
+    own_top = np.array([0.62, 0.05, 0.91]) + block * [1.0, 1.0, 0.25]
+    in_the_way = np.array([0.62, -0.125, 0.97]) + block  # under the wrist, 7 cm above the grasp
+    far = np.array([0.5, 0.22, 0.85]) + block
+    labels_own = np.full(len(own_top), 3)
+
+    def label(points: np.ndarray, labels: np.ndarray | None) -> dict[str, object]:
+        out = label_affordances(
+            [a], kin, q_current=q, arms=("right",), obstacles=SeenObstacles(points, labels)
+        )[0]
+        assert out.labels is not None
+        return out.labels
+
+    assert label(np.vstack([own_top, far]), np.concatenate([labels_own, np.full(300, 5)]))[
+        "collision_free"
+    ]
+    blocked = label(np.vstack([own_top, in_the_way]), np.concatenate([labels_own, np.full(300, 5)]))
+    assert not blocked["collision_free"] and "seen points" in str(blocked["reason"])
+
+
+def test_an_arm_that_cannot_reach_the_target_box_takes_no_grasp(kin: ArmKinematics) -> None:
+    """With the target box 1.6 m to the side no arm can place, so no grasp is feasible; with
+    the cell's target box the right arm can."""
+    a = _affordance((0.62, -0.12, 1.12), (0.0, 1.0, 0.0))
+    q = {arm: kin.home(arm) for arm in ("right", "left")}
+    far_box = BoxSpec(center=(0.5, -1.6, 0.87), size=(0.36, 0.40, 0.16))
+    (far,) = label_affordances([a], kin, q_current=q, target_box=far_box)
+    assert far.labels is not None and not far.labels["reachable"] and far.labels["arm"] is None
+    assert "target box" in str(far.labels["reason"])
+    (near,) = label_affordances([a], kin, q_current=q, target_box=DEFAULT_TARGET_BOX)
+    assert near.labels is not None and near.labels["collision_free"]
+    assert near.labels["arm"] == "right"
+
+
+def test_a_hand_reaching_over_a_wall_is_caught_on_its_way_down(kin: ArmKinematics) -> None:
+    """Fingers reaching out over the back wall, below its rim: the pose itself touches nothing,
+    but the hand cannot get there from above without crossing the wall."""
+    # Seen in a generated scene: the left hand tilted 15°, turned to point its fingers back.
+    T = SE3(np.array([0.1271, 0.0364, 0.9903, -0.0436, 0.4977, 0.0993, 0.976]))
+    assert kin.hand_collisions("left", T) == ()
+    swept = kin.hand_sweep_collisions("left", T, top_z=1.08)
+    assert swept is not None
+    height, hits = swept
+    assert 0.0 < height < 0.1 and any("wall_back" in c.geom2 for c in hits)
+    clear = SE3.from_rotation_and_translation(T.rotation(), [0.62, 0.0, 0.976])
+    assert kin.hand_sweep_collisions("left", clear, top_z=1.08) is None
