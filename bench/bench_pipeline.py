@@ -60,14 +60,26 @@ def dev_frames(folder: Path, k: int) -> tuple[SceneSpec, list[PointCloud]]:
     return scene, clouds
 
 
-def ours_ms(scene: SceneSpec, clouds: list[PointCloud]) -> list[float]:
-    pipe = Pipeline(scene)
-    pipe.process(clouds[0])  # warm-up (imports, caches)
-    pipe.reset()
-    return [pipe.process(c).processing_ms for c in clouds]
+def open3d_frame_ms(pc: object, T: np.ndarray, c: np.ndarray, s: np.ndarray) -> float:
+    """The Open3D reference steps on one frame (as ../shared/tools/score_extract.py runs them)."""
+    import open3d as o3d
+
+    t0 = time.perf_counter()
+    p = o3d.geometry.PointCloud(pc).transform(T)
+    p = p.crop(o3d.geometry.AxisAlignedBoundingBox(c - s / 2 + 0.008, c + s / 2))
+    p = p.voxel_down_sample(0.004)
+    p, _ = p.remove_statistical_outlier(20, 2.0)
+    lab = np.array(p.cluster_dbscan(eps=0.008, min_points=10))
+    for k in range(lab.max() + 1 if len(lab) else 0):
+        idx = np.where(lab == k)[0]
+        if len(idx) > 30:
+            p.select_by_index(idx).get_oriented_bounding_box()
+    return (time.perf_counter() - t0) * 1000
 
 
-def open3d_ms(scene: SceneSpec, clouds: list[PointCloud]) -> list[float]:
+def timed_pair(scene: SceneSpec, clouds: list[PointCloud]) -> tuple[list[float], list[float]]:
+    """Per-frame ms of affordgrasp and of Open3D, alternating frame by frame so that both see
+    the same machine load."""
     import open3d as o3d
 
     T = scene.T_robot_camera.as_matrix()
@@ -77,20 +89,15 @@ def open3d_ms(scene: SceneSpec, clouds: list[PointCloud]) -> list[float]:
         pc = o3d.geometry.PointCloud()
         pc.points = o3d.utility.Vector3dVector(cl.points.astype(np.float64))
         pcs.append(pc)
-    out = []
-    for pc in pcs:
-        t0 = time.perf_counter()
-        p = o3d.geometry.PointCloud(pc).transform(T)
-        p = p.crop(o3d.geometry.AxisAlignedBoundingBox(c - s / 2 + 0.008, c + s / 2))
-        p = p.voxel_down_sample(0.004)
-        p, _ = p.remove_statistical_outlier(20, 2.0)
-        lab = np.array(p.cluster_dbscan(eps=0.008, min_points=10))
-        for k in range(lab.max() + 1 if len(lab) else 0):
-            idx = np.where(lab == k)[0]
-            if len(idx) > 30:
-                p.select_by_index(idx).get_oriented_bounding_box()
-        out.append((time.perf_counter() - t0) * 1000)
-    return out
+    pipe = Pipeline(scene)
+    pipe.process(clouds[0])  # warm-up (imports, caches)
+    open3d_frame_ms(pcs[0], T, c, s)
+    pipe.reset()
+    ours, ref = [], []
+    for cl, pc in zip(clouds, pcs, strict=True):
+        ours.append(pipe.process(cl).processing_ms)
+        ref.append(open3d_frame_ms(pc, T, c, s))
+    return ours, ref
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,8 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     ours_all, ref_all = [], []
     print(f"{'scene':>6} {'points':>8} {'affordgrasp ms':>15} {'open3d ms':>10} {'ratio':>6}")
     for i, (scene, clouds) in enumerate(sources):
-        ours = ours_ms(scene, clouds)
-        ref = open3d_ms(scene, clouds)
+        ours, ref = timed_pair(scene, clouds)
         ours_all += ours
         ref_all += ref
         print(

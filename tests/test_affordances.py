@@ -671,3 +671,20 @@ def test_batched_builtin_extractors_match_per_segment_extraction():
     for a, b in zip(batched, looped, strict=True):
         np.testing.assert_allclose(a.T_robot_grasp.wxyz_xyz, b.T_robot_grasp.wxyz_xyz, atol=1e-9)
         assert a.width == pytest.approx(b.width) and a.score == pytest.approx(b.score)
+
+
+def test_batched_bounding_boxes_equal_the_single_set_ones():
+    """oriented_bounding_boxes gives exactly oriented_bounding_box for each set, degenerate
+    sets (one point, a line) included."""
+    from affordgrasp.affordances import oriented_bounding_boxes
+
+    rng = np.random.default_rng(21)
+    sets = [rng.normal(size=(n, 3)) * [0.1, 0.03, 0.02] for n in (5, 40, 300)]
+    sets.append(np.array([[0.1, 0.2, 0.3]]))
+    sets.append(np.column_stack([np.linspace(0, 1, 10), np.linspace(0, 1, 10), np.zeros(10)]))
+    sets.append(rng.uniform(-0.05, 0.05, (200, 3)) @ np.diag([1.0, 1.0, 0.1]))
+    for batched, p in zip(oriented_bounding_boxes(sets), sets, strict=True):
+        single = oriented_bounding_box(p)
+        np.testing.assert_allclose(batched.center, single.center, atol=1e-12)
+        np.testing.assert_allclose(batched.R, single.R, atol=1e-12)
+        np.testing.assert_allclose(batched.extent, single.extent, atol=1e-12)

@@ -454,7 +454,9 @@ def test_ascii_pcd_packed_float_rgb_reads_in_both_pcl_spellings(tmp_path: Path) 
 
 def test_reads_pcd_and_ply_files_written_by_open3d(tmp_path: Path) -> None:
     """Open3D's PLY and PCD files (ASCII, binary, binary_compressed) read to the same points."""
-    o3d = pytest.importorskip("open3d")
+    o3d = pytest.importorskip(
+        "open3d", reason="Open3D is the benchmark-only extra: `make bench` installs it"
+    )
     cloud = random_cloud(np.random.default_rng(6), 2000, pixels=False)
     pc = o3d.geometry.PointCloud()
     pc.points = o3d.utility.Vector3dVector(cloud.points.astype(np.float64))

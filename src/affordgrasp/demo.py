@@ -44,6 +44,15 @@ def main(argv: list[str] | None = None) -> int:
     def on_look(look: Look) -> None:
         _print_look(look)
         if not looks:
+            reachable = [a for a in look.affordances if a.labels and a.labels.get("arm")]
+            print(f"first look: {len(look.affordances)} affordances, {len(reachable)} reachable")
+            for a in sorted(look.affordances, key=lambda a: -a.position[2])[:8]:
+                x, y, z = a.position
+                arm = (a.labels or {}).get("arm") or "none"
+                print(
+                    f"  #{a.id:<3d} at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m  width "
+                    f"{a.width * 100:.1f} cm  support {a.support:2d}  arm {arm}"
+                )
             seg = look.segmentation
             img = affordance_picture(
                 look.affordances,

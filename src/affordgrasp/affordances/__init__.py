@@ -17,6 +17,7 @@ from affordgrasp.affordances._geometry import (
     OrientedBox,
     PrincipalAxes,
     oriented_bounding_box,
+    oriented_bounding_boxes,
     oriented_bounding_box_pca,
     pca,
 )
@@ -48,6 +49,7 @@ __all__ = [
     "grasp_frame",
     "manual_affordance",
     "oriented_bounding_box",
+    "oriented_bounding_boxes",
     "oriented_bounding_box_pca",
     "pca",
     "points_under_line",

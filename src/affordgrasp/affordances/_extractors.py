@@ -20,7 +20,12 @@ from affordgrasp.affordances._candidates import (
     right_of,
 )
 from affordgrasp.affordances._config import ExtractorConfig
-from affordgrasp.affordances._geometry import OrientedBox, oriented_bounding_box, pca
+from affordgrasp.affordances._geometry import (
+    OrientedBox,
+    oriented_bounding_box,
+    oriented_bounding_boxes,
+    pca,
+)
 from affordgrasp.affordances._types import AffordanceSource, GraspAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
@@ -321,9 +326,10 @@ def _builtin_batch(
         g_source.append(source)
         g_order.append(order)
 
+    boxes = oriented_bounding_boxes([points[idx] for _, idx in segments])
     for si, (label, idx) in enumerate(segments):
         p = points[idx]
-        obb = _segment_obb(p)
+        obb = boxes[si]
         horizontal = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]
         longest = float(obb.extent[horizontal].max())
         if _too_small(len(p), longest, cfg):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -184,3 +185,68 @@ def oriented_bounding_box_pca(points: ArrayLike) -> OrientedBox:
     local = p @ axes
     lo, hi = local.min(axis=0), local.max(axis=0)
     return _sorted_box(axes @ ((lo + hi) / 2), axes, hi - lo)
+
+
+def oriented_bounding_boxes(point_sets: Sequence[NDArray[np.float64]]) -> list[OrientedBox]:
+    """:func:`oriented_bounding_box` of many point sets at once: the same boxes.
+
+    Each set still needs its own convex hull, but the rotating calipers of all hulls (every
+    hull edge direction against every vertex of its hull) are evaluated in one batch of array
+    operations: this runs for every segment of every frame.
+
+    Args:
+        point_sets: Arrays of shape (N_k, 3), N_k >= 1, m, z up.
+    """
+    out: list[OrientedBox | None] = [None] * len(point_sets)
+    hulls: list[NDArray[np.float64]] = []
+    owners: list[int] = []
+    for k, p in enumerate(point_sets):
+        xy = p[:, :2]
+        try:
+            hv = xy[ConvexHull(xy).vertices]
+        except (QhullError, ValueError):
+            out[k] = oriented_bounding_box(p)  # degenerate sets: the single-set path decides
+            continue
+        hulls.append(hv)
+        owners.append(k)
+    if hulls:
+        sizes = np.array([len(h) for h in hulls])
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        H = np.concatenate(hulls)
+        group = np.repeat(np.arange(len(hulls)), sizes)
+        nxt = np.arange(len(H)) + 1
+        nxt[starts + sizes - 1] = starts  # wrap each hull's last vertex to its first
+        edges = H[nxt] - H
+        lengths = np.hypot(edges[:, 0], edges[:, 1])
+        ok = lengths > 0
+        dirs = edges / np.where(ok, lengths, 1.0)[:, None]
+        # All (direction, vertex) pairs within each hull, direction-major: blocks of len(hull).
+        per_dir = sizes[group]
+        d_idx = np.repeat(np.arange(len(H)), per_dir)
+        block_start = np.concatenate([[0], np.cumsum(per_dir)[:-1]])
+        v_idx = starts[group][d_idx] + (np.arange(len(d_idx)) - np.repeat(block_start, per_dir))
+        pu = np.einsum("ij,ij->i", H[v_idx], dirs[d_idx])
+        nrm = np.stack([-dirs[:, 1], dirs[:, 0]], axis=1)
+        pv = np.einsum("ij,ij->i", H[v_idx], nrm[d_idx])
+        area = (np.maximum.reduceat(pu, block_start) - np.minimum.reduceat(pu, block_start)) * (
+            np.maximum.reduceat(pv, block_start) - np.minimum.reduceat(pv, block_start)
+        )
+        area = np.where(ok, area, np.inf)
+        gmin = np.minimum.reduceat(area, starts)
+        tie = area <= gmin[group] * (1 + 1e-9) + 1e-18
+        angle = np.where(tie, np.mod(np.arctan2(dirs[:, 1], dirs[:, 0]), np.pi / 2), np.inf)
+        order = np.lexsort((np.arange(len(H)), angle, group))
+        first = order[np.searchsorted(group[order], np.arange(len(hulls)))]
+        for j, k in enumerate(owners):
+            u = dirs[first[j]]
+            p = point_sets[k]
+            v = np.array([-u[1], u[0]])
+            pu_k = p[:, 0] * u[0] + p[:, 1] * u[1]
+            pv_k = p[:, 0] * v[0] + p[:, 1] * v[1]
+            lo = np.array([pu_k.min(), pv_k.min(), p[:, 2].min()])
+            hi = np.array([pu_k.max(), pv_k.max(), p[:, 2].max()])
+            mid = (lo + hi) / 2
+            axes = np.array([[u[0], v[0], 0.0], [u[1], v[1], 0.0], [0.0, 0.0, 1.0]])
+            center = np.array([*(mid[0] * u + mid[1] * v), mid[2]])
+            out[k] = _sorted_box(center, axes, hi - lo)
+    return [b for b in out if b is not None]

@@ -1,0 +1,414 @@
+"""A campaign of episodes of the paper's protocol, summarised in the shape of its Fig. 4.
+
+Runs N seeded episodes (seeds 0..N-1) for each selection policy on the same seeds, in parallel
+worker processes, and prints per policy: grasp executions, successes and failures (totals and %),
+objects cleared, mean ± std per episode, wall time per episode, failure reasons, the paper's own
+rows, and the targets of issue 4 for the best policy:
+
+- objects cleared >= 95%;
+- successful executions >= 75%;
+- wall time per episode < 60 s (every episode, i.e. the maximum).
+
+Every finished episode is written to ``--out`` at once (atomically), so a campaign stopped early
+still leaves its results; ``--report FILE`` prints the table again from such a file.
+
+    python bench/bench_episodes.py [--seeds 25] [--policies clearance highest] [--n-objects 6]
+        [--objects FILE ...] [--workers N] [--out bench-results/episodes.json]
+    python bench/bench_episodes.py --report bench-results/episodes.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import statistics
+import sys
+import time
+import traceback
+from collections import Counter
+from collections.abc import Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+# Before anything can import mujoco, here and in every worker (spawned workers re-import us).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+POLICY_LABELS = {"clearance": "clearance (ours)", "highest": "highest (paper heuristic)"}
+TARGET_CLEARED = 0.95
+TARGET_SUCCESS = 0.75
+TARGET_WALL_S = 60.0
+
+
+@dataclass(frozen=True)
+class Task:
+    """One episode to run: a policy on a seed, with the campaign's objects and episode size."""
+
+    policy: str
+    seed: int
+    n_objects: int
+    objects: tuple[str, ...] = ()
+
+
+def _init_worker() -> None:
+    os.environ["MUJOCO_GL"] = "egl"
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+def run_task(task: Task) -> dict[str, Any]:
+    """Run one episode in this process; any exception becomes an error record, never a raise.
+
+    Returns ``{"ok": True, "result": EpisodeResult.to_dict()}`` or
+    ``{"ok": False, "error": error_record(...)}``.
+    """
+    _init_worker()
+    try:
+        from affordgrasp.experiments import EpisodeConfig, run_episode
+
+        result = run_episode(
+            seed=task.seed,
+            policy=task.policy,
+            objects=task.objects,
+            config=EpisodeConfig(n_objects=task.n_objects),
+        )
+        return {"ok": True, "result": result.to_dict()}
+    except Exception as exc:
+        return {"ok": False, "error": error_record(task, exc, traceback.format_exc())}
+
+
+def error_record(task: Task, exc: BaseException, tb: str) -> dict[str, Any]:
+    """What the report needs about an episode that raised: where, what, and the last frames."""
+    lines = [ln for ln in tb.strip().splitlines() if ln.strip()]
+    return {
+        "policy": task.policy,
+        "seed": task.seed,
+        "error": f"{type(exc).__name__}: {exc}",
+        "traceback": lines[-8:],
+    }
+
+
+def progress_line(done: int, total: int, task: Task, outcome: dict[str, Any]) -> str:
+    head = f"[{done:>{len(str(total))}}/{total}] {task.policy:<10} seed {task.seed:>3}:"
+    if not outcome["ok"]:
+        return f"{head} ERROR {outcome['error']['error']}"
+    r = outcome["result"]
+    stop = f", canceled: {r['canceled']}" if r["canceled"] else ""
+    return (
+        f"{head} cleared {r['objects_cleared']}/{r['objects_total']}, "
+        f"success {r['successful_grasps']}/{r['grasp_executions']}, "
+        f"sim {mmss(r['sim_time_s'])}, wall {r['wall_time_s']:.1f} s{stop}"
+    )
+
+
+def write_atomic(path: Path, doc: dict[str, Any]) -> None:
+    """Write JSON so that a reader sees the old file or the new one, never half of one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    os.replace(tmp, path)
+
+
+def run_campaign(
+    tasks: Sequence[Task],
+    *,
+    workers: int,
+    out: Path,
+    meta: dict[str, Any],
+    log: Any = sys.stdout,
+) -> dict[str, Any]:
+    """Run every task over a process pool, writing ``out`` after each finished episode.
+
+    At most ``workers`` tasks are in flight, so when a worker dies (a crash in native code
+    breaks the whole pool) the suspects are known: they are re-run one at a time, and the one
+    that kills its process again is recorded as an error. The others carry on.
+
+    Returns the campaign document: ``{"campaign": meta, "episodes": [...], "errors": [...]}``.
+    """
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process that may hold EGL state
+    episodes: list[dict[str, Any]] = []
+    errors: list[dict[str, Any]] = []
+    doc: dict[str, Any] = {
+        "campaign": {**meta, "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "complete": False},
+        "episodes": episodes,
+        "errors": errors,
+    }
+    write_atomic(out, doc)
+    queue = list(tasks)
+    suspects: list[Task] = []
+    done = 0
+
+    def finish(task: Task, outcome: dict[str, Any]) -> None:
+        nonlocal done
+        done += 1
+        (episodes if outcome["ok"] else errors).append(
+            outcome["result"] if outcome["ok"] else outcome["error"]
+        )
+        episodes.sort(key=lambda r: (r["policy"], r["seed"]))
+        write_atomic(out, doc)
+        print(progress_line(done, len(tasks), task, outcome), file=log, flush=True)
+
+    def drain(pending: list[Task], n_workers: int, *, last_chance: bool) -> None:
+        with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker) as pool:
+            running: dict[Future[dict[str, Any]], Task] = {}
+            while pending or running:
+                while pending and len(running) < n_workers:
+                    task = pending.pop(0)
+                    running[pool.submit(run_task, task)] = task
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    task = running.pop(fut)
+                    try:
+                        finish(task, fut.result())
+                    except BrokenProcessPool as exc:
+                        if not last_chance:
+                            suspects.append(task)
+                            continue
+                        msg = "worker process died (crash in native code?)"
+                        finish(task, {"ok": False, "error": error_record(task, exc, msg)})
+                    except Exception as exc:  # e.g. a result that does not unpickle
+                        tb = traceback.format_exc()
+                        finish(task, {"ok": False, "error": error_record(task, exc, tb)})
+                if suspects and not last_chance:
+                    suspects.extend(running.values())  # in flight when the pool broke
+                    return
+
+    while queue:
+        drain(queue, workers, last_chance=False)
+        while suspects:
+            drain([suspects.pop(0)], 1, last_chance=True)
+    doc["campaign"]["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+    doc["campaign"]["complete"] = True
+    write_atomic(out, doc)
+    return doc
+
+
+@dataclass
+class Summary:
+    """Fig. 4 of the paper for one policy, over the episodes that ran to an end."""
+
+    policy: str
+    episodes: int
+    objects_total: int
+    objects_cleared: int
+    grasp_executions: int
+    successful_grasps: int
+    failed_grasps: int
+    executions_per_episode: tuple[float, float]
+    successes_per_episode: tuple[float, float]
+    failures_per_episode: tuple[float, float]
+    sim_time_per_episode_s: tuple[float, float]
+    wall_time_median_s: float
+    wall_time_max_s: float
+    failure_reasons: Counter[str] = field(default_factory=Counter)
+    canceled: Counter[str] = field(default_factory=Counter)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successful_grasps / self.grasp_executions if self.grasp_executions else 0.0
+
+    @property
+    def cleared_rate(self) -> float:
+        return self.objects_cleared / self.objects_total if self.objects_total else 0.0
+
+
+def mean_std(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (0 for fewer than two values)."""
+    if not values:
+        return 0.0, 0.0
+    return statistics.fmean(values), statistics.stdev(values) if len(values) > 1 else 0.0
+
+
+def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Summary]:
+    """One Summary per policy, in the order the policies first appear."""
+    by_policy: dict[str, list[dict[str, Any]]] = {}
+    for r in episodes:
+        by_policy.setdefault(r["policy"], []).append(r)
+    out = {}
+    for policy, rs in by_policy.items():
+        walls = [r["wall_time_s"] for r in rs]
+        out[policy] = Summary(
+            policy=policy,
+            episodes=len(rs),
+            objects_total=sum(r["objects_total"] for r in rs),
+            objects_cleared=sum(r["objects_cleared"] for r in rs),
+            grasp_executions=sum(r["grasp_executions"] for r in rs),
+            successful_grasps=sum(r["successful_grasps"] for r in rs),
+            failed_grasps=sum(r["failed_grasps"] for r in rs),
+            executions_per_episode=mean_std([r["grasp_executions"] for r in rs]),
+            successes_per_episode=mean_std([r["successful_grasps"] for r in rs]),
+            failures_per_episode=mean_std([r["failed_grasps"] for r in rs]),
+            sim_time_per_episode_s=mean_std([r["sim_time_s"] for r in rs]),
+            wall_time_median_s=statistics.median(walls),
+            wall_time_max_s=max(walls),
+            failure_reasons=Counter(
+                g["reason"] or "unknown" for r in rs for g in r["grasps"] if not g["success"]
+            ),
+            canceled=Counter(r["canceled"] for r in rs if r["canceled"]),
+        )
+    return out
+
+
+def mmss(seconds: float) -> str:
+    s = round(seconds)
+    return f"{s // 60}:{s % 60:02d}"
+
+
+def best_policy(summaries: dict[str, Summary]) -> Summary | None:
+    """The policy that clears the most objects; ties go to the higher success rate."""
+    if not summaries:
+        return None
+    return max(summaries.values(), key=lambda s: (s.cleared_rate, s.success_rate))
+
+
+# Fig. 4 of the paper (25 experiments of 6 objects on ARMAR-6): executions, successes, failures,
+# objects cleared (= successes) of 150, mean ± std per experiment, duration mean ± std in s.
+PAPER_ROWS = (
+    ("paper semi-autonomous", 199, 143, 56, 150, (8.0, 2.5), (5.7, 0.5), (2.2, 2.6), (328, 92)),
+    ("paper autonomous", 236, 135, 101, 150, (9.4, 2.9), (5.4, 0.8), (4.0, 3.1), (322, 75)),
+)
+
+_HEADER = (
+    f"{'selection':<26} {'execs':>5} {'succ':>5} {'succ%':>5} {'fail':>5} {'fail%':>5} "
+    f"{'cleared':>9} {'clr%':>4} | {'execs/ep':>10} {'succ/ep':>10} {'fail/ep':>10} "
+    f"{'sim duration':>12} | {'wall/ep med':>11} {'max':>6}"
+)
+
+
+def _pm(ms: tuple[float, float]) -> str:
+    return f"{ms[0]:.1f} ± {ms[1]:.1f}"
+
+
+def _pct(n: float, d: float) -> str:
+    return f"{100 * n / d:.0f}%" if d else "-"
+
+
+def _row(
+    label: str,
+    counts: tuple[int, int, int, int, int],
+    per_episode: tuple[tuple[float, float], ...],
+    duration_s: tuple[float, float],
+    wall_s: tuple[float, float] | None,
+) -> str:
+    execs, succ, fail, cleared, total = counts
+    wall = f"{wall_s[0]:>9.1f} s {wall_s[1]:>4.0f} s" if wall_s else f"{'-':>11} {'-':>6}"
+    e, s, f = (_pm(ms) for ms in per_episode)
+    return (
+        f"{label:<26} {execs:>5} {succ:>5} {_pct(succ, execs):>5} {fail:>5} "
+        f"{_pct(fail, execs):>5} {f'{cleared}/{total}':>9} {_pct(cleared, total):>4} | "
+        f"{e:>10} {s:>10} {f:>10} {mmss(duration_s[0]) + ' ± ' + mmss(duration_s[1]):>12} | {wall}"
+    )
+
+
+def format_report(doc: dict[str, Any]) -> str:
+    """The campaign in the shape of the paper's Fig. 4, then reasons, errors and targets."""
+    summaries = summarize(doc["episodes"])
+    lines = [_HEADER, "-" * len(_HEADER)]
+    for s in summaries.values():
+        counts = (
+            s.grasp_executions,
+            s.successful_grasps,
+            s.failed_grasps,
+            s.objects_cleared,
+            s.objects_total,
+        )
+        per_episode = (s.executions_per_episode, s.successes_per_episode, s.failures_per_episode)
+        wall = (s.wall_time_median_s, s.wall_time_max_s)
+        label = POLICY_LABELS.get(s.policy, s.policy)
+        lines.append(_row(label, counts, per_episode, s.sim_time_per_episode_s, wall))
+    for label, execs, succ, fail, total, e, su, f, dur in PAPER_ROWS:
+        lines.append(_row(label, (execs, succ, fail, succ, total), (e, su, f), dur, None))
+    lines.append("")
+    for s in summaries.values():
+        reasons = ", ".join(f"{k} {v}" for k, v in s.failure_reasons.most_common()) or "none"
+        canceled = ", ".join(f"{k}: {v}" for k, v in s.canceled.most_common()) or "none"
+        lines.append(f"{s.policy}: {s.episodes} episodes; failure reasons: {reasons}")
+        lines.append(f"{' ' * len(s.policy)}  canceled episodes: {canceled}")
+    errors = doc.get("errors", [])
+    lines.append(f"episodes that raised: {len(errors)}")
+    for err in errors:
+        where = err["traceback"][-3:] if err.get("traceback") else []
+        lines.append(f"  {err['policy']} seed {err['seed']}: {err['error']}")
+        lines += [f"    {ln.strip()}" for ln in where[:-1]]
+    best = best_policy(summaries)
+    if best is not None:
+        lines.append("")
+        lines.append(f"issue 4 targets, best policy {best.policy!r}:")
+        checks = (
+            (
+                f"objects cleared >= {TARGET_CLEARED:.0%}",
+                best.cleared_rate >= TARGET_CLEARED,
+                f"{best.cleared_rate:.1%}",
+            ),
+            (
+                f"successful executions >= {TARGET_SUCCESS:.0%}",
+                best.success_rate >= TARGET_SUCCESS,
+                f"{best.success_rate:.1%}",
+            ),
+            (
+                f"wall time per episode < {TARGET_WALL_S:.0f} s",
+                best.wall_time_max_s < TARGET_WALL_S,
+                f"max {best.wall_time_max_s:.1f} s, median {best.wall_time_median_s:.1f} s",
+            ),
+        )
+        lines += [f"  {'PASS' if ok else 'FAIL'}  {name:<32} {value}" for name, ok, value in checks]
+    if not doc["campaign"].get("complete", True):
+        lines.append("(campaign incomplete: the table covers the episodes finished so far)")
+    return "\n".join(lines)
+
+
+def make_tasks(
+    seeds: int, policies: Sequence[str], n_objects: int, objects: Sequence[str]
+) -> list[Task]:
+    """Seed-major order, so both policies progress together and a stopped campaign is paired."""
+    objs = tuple(str(Path(o).resolve()) for o in objects)
+    return [Task(p, s, n_objects, objs) for s in range(seeds) for p in policies]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=25, help="episodes per policy, seeds 0..N-1")
+    ap.add_argument("--policies", nargs="+", default=["clearance", "highest"])
+    ap.add_argument("--n-objects", type=int, default=6, help="objects per episode (paper: 6)")
+    ap.add_argument("--objects", nargs="*", default=[], help="user object files (OBJ/STL/URDF)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--out", type=Path, default=Path("bench-results/episodes.json"))
+    ap.add_argument("--report", type=Path, help="print the table of an existing results file")
+    args = ap.parse_args(argv)
+    if args.report is not None:
+        print(format_report(json.loads(args.report.read_text())))
+        return 0
+    from affordgrasp.selection import policy_names  # no mujoco here: cheap in the parent
+
+    unknown = [p for p in args.policies if p not in policy_names()]
+    missing = [o for o in args.objects if not Path(o).is_file()]
+    if unknown or missing or args.seeds < 1 or args.n_objects < 1 or args.workers < 1:
+        ap.error(
+            f"unknown policies {unknown} (choose from {policy_names()}); missing object files "
+            f"{missing}; --seeds, --n-objects and --workers must be >= 1"
+        )
+    tasks = make_tasks(args.seeds, args.policies, args.n_objects, args.objects)
+    meta = {
+        "seeds": list(range(args.seeds)),
+        "policies": list(args.policies),
+        "n_objects": args.n_objects,
+        "objects": list(tasks[0].objects),
+        "workers": args.workers,
+    }
+    print(
+        f"{len(tasks)} episodes ({args.seeds} seeds x {', '.join(args.policies)}), "
+        f"{args.workers} workers -> {args.out}",
+        flush=True,
+    )
+    t0 = time.perf_counter()
+    doc = run_campaign(tasks, workers=args.workers, out=args.out, meta=meta)
+    print(f"\ncampaign wall time {mmss(time.perf_counter() - t0)}; results in {args.out}\n")
+    print(format_report(doc), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

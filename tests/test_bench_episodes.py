@@ -1,0 +1,65 @@
+"""The episode campaign script: parallel seeded episodes, a Fig. 4 table, a complete JSON file."""
+
+from __future__ import annotations
+
+import io
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+
+import bench_episodes as bench
+
+
+def test_a_small_campaign_reports_totals_that_are_the_sums_of_its_episodes(
+    tmp_path: Path,
+) -> None:
+    """2 seeds x 2 policies of 2-object episodes on 2 workers: every episode lands in the JSON
+    file, and the table's totals are the sums over those episodes."""
+    out = tmp_path / "episodes.json"
+    tasks = bench.make_tasks(2, ["clearance", "highest"], 2, [])
+    log = io.StringIO()
+    doc = bench.run_campaign(tasks, workers=2, out=out, meta={"seeds": [0, 1]}, log=log)
+
+    on_disk = json.loads(out.read_text())
+    assert on_disk["campaign"]["complete"] is True
+    assert on_disk["errors"] == []
+    assert {(r["policy"], r["seed"]) for r in on_disk["episodes"]} == {
+        (p, s) for p in ("clearance", "highest") for s in (0, 1)
+    }
+    assert len(log.getvalue().splitlines()) == 4  # one progress line per episode
+
+    summaries = bench.summarize(on_disk["episodes"])
+    assert set(summaries) == {"clearance", "highest"}
+    for policy, s in summaries.items():
+        rs = [r for r in on_disk["episodes"] if r["policy"] == policy]
+        assert s.episodes == 2
+        assert s.grasp_executions == sum(r["grasp_executions"] for r in rs)
+        assert s.successful_grasps == sum(r["successful_grasps"] for r in rs)
+        assert s.failed_grasps == sum(r["failed_grasps"] for r in rs)
+        assert s.objects_cleared == sum(r["objects_cleared"] for r in rs)
+        assert s.objects_total == sum(r["objects_total"] for r in rs)
+        assert s.grasp_executions == s.successful_grasps + s.failed_grasps
+        assert sum(s.failure_reasons.values()) == s.failed_grasps
+
+    table = bench.format_report(doc)
+    for policy, s in summaries.items():
+        row = next(ln for ln in table.splitlines() if ln.startswith(bench.POLICY_LABELS[policy]))
+        cells = row.split("|")[0].split()
+        assert [int(c) for c in cells[-7:-5]] == [s.grasp_executions, s.successful_grasps]
+        assert cells[-2] == f"{s.objects_cleared}/{s.objects_total}"
+    assert "paper autonomous" in table
+    assert table.count("PASS") + table.count("FAIL") == 3
+
+
+def test_an_episode_that_raises_is_recorded_and_the_campaign_goes_on(tmp_path: Path) -> None:
+    """A missing object file makes one episode raise; it becomes an error record with its
+    seed, policy and traceback, and the report lists it."""
+    out = tmp_path / "episodes.json"
+    bad = bench.Task("highest", 7, 1, (str(tmp_path / "no-such-mesh.stl"),))
+    doc = bench.run_campaign([bad], workers=1, out=out, meta={}, log=io.StringIO())
+    (err,) = json.loads(out.read_text())["errors"]
+    assert (err["policy"], err["seed"]) == ("highest", 7)
+    assert err["traceback"]
+    assert "highest seed 7" in bench.format_report(doc)
