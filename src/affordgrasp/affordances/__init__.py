@@ -17,8 +17,8 @@ from affordgrasp.affordances._geometry import (
     OrientedBox,
     PrincipalAxes,
     oriented_bounding_box,
-    oriented_bounding_boxes,
     oriented_bounding_box_pca,
+    oriented_bounding_boxes,
     pca,
 )
 from affordgrasp.affordances._manual import manual_affordance, points_under_line
@@ -49,8 +49,8 @@ __all__ = [
     "grasp_frame",
     "manual_affordance",
     "oriented_bounding_box",
-    "oriented_bounding_boxes",
     "oriented_bounding_box_pca",
+    "oriented_bounding_boxes",
     "pca",
     "points_under_line",
     "register_extractor",
