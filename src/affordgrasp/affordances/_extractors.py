@@ -120,6 +120,20 @@ def _segment_obb(p: NDArray[np.float64]) -> OrientedBox:
     return obb
 
 
+def _oobb_axis(
+    obb: OrientedBox, config: ExtractorConfig, rng: np.random.Generator
+) -> NDArray[np.float64]:
+    """The OOBB's longest horizontal axis (unit, z = 0), or a random one of the two horizontal
+    axes when their lengths are equal within ``equal_axes_tolerance``."""
+    i0, i1 = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]  # sorted by extent, descending
+    pick = i0
+    if obb.extent[i0] - obb.extent[i1] <= config.equal_axes_tolerance * obb.extent[i0]:
+        pick = (i0, i1)[int(rng.integers(2))]
+    axis = horizontal_unit(obb.R[:, pick])
+    assert axis is not None  # a horizontal OOBB axis
+    return axis
+
+
 def _candidate_centers(t: NDArray[np.float64], config: ExtractorConfig) -> NDArray[np.float64]:
     """Candidate positions along an axis: ``interval`` apart, centred on the points' span."""
     t_lo, t_hi = float(t.min()), float(t.max())
@@ -210,25 +224,14 @@ class OobbExtractor:
             return []
         cfg = self.config
         obb = _segment_obb(p)
-        i0, i1 = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]  # sorted by extent, descending
-        if _too_small(len(p), float(obb.extent[i0]), cfg):
+        if _too_small(len(p), float(obb.extent[np.abs(obb.R[2]) < 0.5].max()), cfg):
             return []
-        pick = i0
-        if obb.extent[i0] - obb.extent[i1] <= cfg.equal_axes_tolerance * obb.extent[i0]:
-            pick = (i0, i1)[int(rng.integers(2))]
-        axis = horizontal_unit(obb.R[:, pick])
-        assert axis is not None  # a horizontal OOBB axis
+        axis = _oobb_axis(obb, cfg, rng)
         closing = left_of(axis)
-        t = p @ np.array([axis[0], axis[1], 0.0])
-        t_lo, t_hi = float(t.min()), float(t.max())
-        length = t_hi - t_lo
-        margin = min(cfg.end_margin, length / 2)
-        count = 1 + int(np.floor((length - 2 * margin) / cfg.interval + 1e-9))
-        centers = (t_lo + t_hi) / 2 + (np.arange(count) - (count - 1) / 2) * cfg.interval
         out = grasps_in_slices(
             p,
             n,
-            t_centers=np.asarray(centers, dtype=np.float64),
+            t_centers=_candidate_centers(p @ axis, cfg),
             axis=axis,
             closing=closing,
             floor_z=box.floor_z,
@@ -336,19 +339,11 @@ def _builtin_batch(
             continue
         for ei, e in enumerate(chosen):
             if isinstance(e, OobbExtractor):
-                i0, i1 = horizontal
-                pick = i0
-                if obb.extent[i0] - obb.extent[i1] <= cfg.equal_axes_tolerance * obb.extent[i0]:
-                    pick = (i0, i1)[int(rng.integers(2))]
-                axis = horizontal_unit(obb.R[:, pick])
-                assert axis is not None
+                axis = _oobb_axis(obb, cfg, rng)
                 closing = left_of(axis)
                 t = p @ axis
-                t_lo, t_hi = float(t.min()), float(t.max())
-                length = t_hi - t_lo
-                margin = min(cfg.end_margin, length / 2)
-                count = 1 + int(np.floor((length - 2 * margin) / cfg.interval + 1e-9))
-                centers = (t_lo + t_hi) / 2 + (np.arange(count) - (count - 1) / 2) * cfg.interval
+                centers = _candidate_centers(t, cfg)
+                count = len(centers)
                 if count > 1 and cfg.interval < cfg.slice_width:  # overlapping slices
                     for k, tc in enumerate(centers):
                         sel = idx[np.abs(t - tc) <= half]
