@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+import trimesh
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
 import bench_episodes as bench
@@ -17,8 +19,11 @@ def test_a_small_campaign_reports_totals_that_are_the_sums_of_its_episodes(
 ) -> None:
     """2 seeds x 2 policies of 2-object episodes on 2 workers: every episode lands in the JSON
     file, and the table's totals are the sums over those episodes."""
+    # One easy bar in every episode, so there are grasp executions to count.
+    bar = tmp_path / "bar.stl"
+    trimesh.creation.box([0.2, 0.045, 0.045]).export(bar)
     out = tmp_path / "episodes.json"
-    tasks = bench.make_tasks(2, ["clearance", "highest"], 2, [])
+    tasks = bench.make_tasks(2, ["clearance", "highest"], 2, [str(bar)])
     log = io.StringIO()
     doc = bench.run_campaign(tasks, workers=2, out=out, meta={"seeds": [0, 1]}, log=log)
 
@@ -31,6 +36,7 @@ def test_a_small_campaign_reports_totals_that_are_the_sums_of_its_episodes(
     assert len(log.getvalue().splitlines()) == 4  # one progress line per episode
 
     summaries = bench.summarize(on_disk["episodes"])
+    assert sum(s.grasp_executions for s in summaries.values()) > 0
     assert set(summaries) == {"clearance", "highest"}
     for policy, s in summaries.items():
         rs = [r for r in on_disk["episodes"] if r["policy"] == policy]
