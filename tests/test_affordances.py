@@ -688,3 +688,16 @@ def test_batched_bounding_boxes_equal_the_single_set_ones():
         np.testing.assert_allclose(batched.center, single.center, atol=1e-12)
         np.testing.assert_allclose(batched.R, single.R, atol=1e-12)
         np.testing.assert_allclose(batched.extent, single.extent, atol=1e-12)
+
+
+def test_batched_principal_axes_equal_the_single_set_ones():
+    """principal_axes_of_sets gives pca's mean, axes and variances for every set."""
+    from affordgrasp.affordances._geometry import principal_axes_of_sets
+
+    rng = np.random.default_rng(8)
+    sets = [rng.normal(size=(n, 3)) * [0.2, 0.05, 0.01] for n in (3, 50, 400)]
+    for batched, p in zip(principal_axes_of_sets(sets), sets, strict=True):
+        single = pca(p)
+        np.testing.assert_allclose(batched.mean, single.mean, atol=1e-12)
+        np.testing.assert_allclose(batched.axes, single.axes, atol=1e-9)
+        np.testing.assert_allclose(batched.variances, single.variances, atol=1e-12)

@@ -185,3 +185,19 @@ def test_box_rejects_malformed_specs(center: tuple[float, ...], size: tuple[floa
     """A box needs three finite centre values and three positive sizes."""
     with pytest.raises(InputError):
         BoxSpec(center=center, size=size)  # type: ignore[arg-type]
+
+
+def test_vectorised_quaternions_match_the_single_matrix_conversion() -> None:
+    """quaternions_from_matrices gives quaternion_from_matrix for every matrix, all four
+    branches of Shepperd's method included."""
+    from scipy.spatial.transform import Rotation
+
+    from affordgrasp.geometry import quaternion_from_matrix
+    from affordgrasp.geometry._se3 import quaternions_from_matrices
+
+    R = Rotation.random(200, random_state=3).as_matrix()
+    R = np.concatenate([R, np.diag([1.0, -1, -1])[None], np.diag([-1.0, 1, -1])[None],
+                        np.diag([-1.0, -1, 1])[None]])  # fmt: skip
+    batched = quaternions_from_matrices(R)
+    for q, m in zip(batched, R, strict=True):
+        np.testing.assert_allclose(q, quaternion_from_matrix(m), atol=1e-12)

@@ -8,7 +8,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from affordgrasp.affordances._config import ExtractorConfig
-from affordgrasp.affordances._types import AffordanceSource, GraspAffordance, grasp_frame
+from affordgrasp.affordances._types import (
+    AffordanceSource,
+    GraspAffordance,
+    grasp_frame,
+    grasp_frames,
+)
 from affordgrasp.errors import InputError
 
 _DOWN = np.array([0.0, 0.0, -1.0])
@@ -369,12 +374,19 @@ def grasps_in_groups(
     flat = np.where(has_normal, np.clip(up[:, 2], 0.0, 1.0), 0.0)
     size = np.minimum(1.0, n_segment_points / config.full_score_points)
     score = 0.4 * fit + 0.3 * flat + 0.3 * size
-    for k in np.flatnonzero(valid):
-        result[k] = GraspAffordance(
-            grasp_frame(position[k], approach[k], canonical_closing(closings_h[k])),
-            width=float(width[k]),
-            segment=int(segments[k]),
-            source=source,
-            score=float(score[k]),
-        )
+    ks_valid = np.flatnonzero(valid)
+    if len(ks_valid):
+        closing_c = closings_h[ks_valid].copy()
+        # canonical_closing for all at once: the sign that makes x (or else y) positive.
+        k_axis = np.where(np.abs(closing_c[:, 0]) > 1e-9, 0, 1)
+        closing_c[closing_c[np.arange(len(ks_valid)), k_axis] < 0] *= -1
+        frames = grasp_frames(position[ks_valid], approach[ks_valid], closing_c)
+        for T, k in zip(frames, ks_valid, strict=True):
+            result[k] = GraspAffordance(
+                T,
+                width=float(width[k]),
+                segment=int(segments[k]),
+                source=source,
+                score=float(score[k]),
+            )
     return result

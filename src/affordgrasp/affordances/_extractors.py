@@ -25,6 +25,7 @@ from affordgrasp.affordances._geometry import (
     oriented_bounding_box,
     oriented_bounding_boxes,
     pca,
+    principal_axes_of_sets,
 )
 from affordgrasp.affordances._types import AffordanceSource, GraspAffordance
 from affordgrasp.errors import InputError
@@ -330,6 +331,8 @@ def _builtin_batch(
         g_order.append(order)
 
     boxes = oriented_bounding_boxes([points[idx] for _, idx in segments])
+    wants_pca = any(isinstance(e, PcaExtractor) for e in chosen)
+    pcas = principal_axes_of_sets([points[idx] for _, idx in segments]) if wants_pca else []
     for si, (label, idx) in enumerate(segments):
         p = points[idx]
         obb = boxes[si]
@@ -363,7 +366,7 @@ def _builtin_batch(
                     add_group(sel_idx[bounds[k] : bounds[k + 1]], float(centers[k]), axis,
                               closing, label, len(p), "oobb", (si, ei, k))  # fmt: skip
             else:
-                axes = pca(p)
+                axes = pcas[si]
                 closing = closing_from_principal_axes(axes.axes[:, 0], axes.axes[:, 1])
                 axis = right_of(closing)
                 tc = float(axes.mean @ axis)

@@ -106,6 +106,28 @@ def pca(points: ArrayLike) -> PrincipalAxes:
     return PrincipalAxes(mean, _canonical_sign(v[:, order]), np.clip(w[order], 0.0, None))
 
 
+def principal_axes_of_sets(point_sets: Sequence[NDArray[np.float64]]) -> list[PrincipalAxes]:
+    """:func:`pca` of many point sets (each (N_k, 3), N_k >= 1) at once: one stacked
+    eigen-decomposition instead of one per set."""
+    if not point_sets:
+        return []
+    sizes = np.array([len(p) for p in point_sets])
+    P = np.concatenate(point_sets)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    means = np.add.reduceat(P, starts, axis=0) / sizes[:, None]
+    d = P - np.repeat(means, sizes, axis=0)
+    outer = (d[:, :, None] * d[:, None, :]).reshape(len(P), 9)
+    cov = (np.add.reduceat(outer, starts, axis=0) / sizes[:, None]).reshape(-1, 3, 3)
+    w, v = np.linalg.eigh(cov)
+    order = np.argsort(w, axis=1)[:, ::-1]
+    axes = np.take_along_axis(v, order[:, None, :], axis=2)
+    w = np.take_along_axis(w, order, axis=1)
+    return [
+        PrincipalAxes(means[k], _canonical_sign(axes[k]), np.clip(w[k], 0.0, None))
+        for k in range(len(point_sets))
+    ]
+
+
 def _sorted_box(
     center: NDArray[np.float64], axes: NDArray[np.float64], extent: NDArray[np.float64]
 ) -> OrientedBox:

@@ -7,6 +7,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from affordgrasp.geometry import SE3
+from affordgrasp.geometry._se3 import quaternions_from_matrices
 
 AffordanceSource = Literal["oobb", "ridge", "pca", "manual", "filtered"]
 
@@ -89,6 +90,25 @@ class GraspAffordance:
             int(d.get("id", -1)),
             d.get("labels"),
         )
+
+
+def grasp_frames(
+    positions: NDArray[np.float64], approaches: NDArray[np.float64], closings: NDArray[np.float64]
+) -> list[SE3]:
+    """:func:`grasp_frame` for (K, 3) arrays at once: the same poses, built in one pass."""
+    z = approaches / np.linalg.norm(approaches, axis=1, keepdims=True)
+    x = closings - np.einsum("ij,ij->i", closings, z)[:, None] * z
+    nx = np.linalg.norm(x, axis=1)
+    bad = nx < 1e-9
+    if bad.any():  # closing parallel to approach: the single-pose path picks a direction
+        return [
+            grasp_frame(p, a, c) for p, a, c in zip(positions, approaches, closings, strict=True)
+        ]
+    x = x / nx[:, None]
+    y = np.cross(z, x)
+    R = np.stack([x, y, z], axis=2)
+    q = quaternions_from_matrices(R)
+    return [SE3._from_valid(np.concatenate([q[k], positions[k]])) for k in range(len(q))]
 
 
 def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -90,6 +90,16 @@ class SE3:
         return cls()
 
     @classmethod
+    def _from_valid(cls, wxyz_xyz: NDArray[np.float64]) -> SE3:
+        """Wrap an array already known to be a unit quaternion (w >= 0) and a translation,
+        skipping the checks: for poses made in bulk by :func:`quaternions_from_matrices`."""
+        out = object.__new__(cls)
+        v = np.array(wxyz_xyz, dtype=np.float64)
+        v.setflags(write=False)
+        object.__setattr__(out, "wxyz_xyz", v)
+        return out
+
+    @classmethod
     def from_rotation_and_translation(cls, R: ArrayLike, t: ArrayLike) -> SE3:
         """From a (3, 3) rotation matrix and a (3,) translation in m."""
         return cls(np.concatenate([quaternion_from_matrix(R), np.asarray(t, float).reshape(3)]))
@@ -142,6 +152,72 @@ class SE3:
         q = ", ".join(f"{v:.4f}" for v in self.wxyz)
         t = ", ".join(f"{v:.4f}" for v in self.translation)
         return f"SE3(wxyz=[{q}], xyz=[{t}])"
+
+
+def quaternions_from_matrices(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit quaternions (K, 4), ``wxyz`` with ``w >= 0``, of rotation matrices (K, 3, 3).
+
+    The vectorised form of :func:`quaternion_from_matrix` (the same branch per matrix).
+    """
+    m = np.asarray(R, dtype=np.float64)
+    K = len(m)
+    q = np.empty((K, 4))
+    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    c0 = tr > 0
+    c1 = ~c0 & (m[:, 0, 0] > m[:, 1, 1]) & (m[:, 0, 0] > m[:, 2, 2])
+    c2 = ~c0 & ~c1 & (m[:, 1, 1] > m[:, 2, 2])
+    c3 = ~(c0 | c1 | c2)
+    if c0.any():
+        a = m[c0]
+        s = np.sqrt(tr[c0] + 1.0) * 2
+        q[c0] = np.stack(
+            [
+                0.25 * s,
+                (a[:, 2, 1] - a[:, 1, 2]) / s,
+                (a[:, 0, 2] - a[:, 2, 0]) / s,
+                (a[:, 1, 0] - a[:, 0, 1]) / s,
+            ],
+            1,
+        )
+    if c1.any():
+        a = m[c1]
+        s = np.sqrt(1.0 + a[:, 0, 0] - a[:, 1, 1] - a[:, 2, 2]) * 2
+        q[c1] = np.stack(
+            [
+                (a[:, 2, 1] - a[:, 1, 2]) / s,
+                0.25 * s,
+                (a[:, 0, 1] + a[:, 1, 0]) / s,
+                (a[:, 0, 2] + a[:, 2, 0]) / s,
+            ],
+            1,
+        )
+    if c2.any():
+        a = m[c2]
+        s = np.sqrt(1.0 + a[:, 1, 1] - a[:, 0, 0] - a[:, 2, 2]) * 2
+        q[c2] = np.stack(
+            [
+                (a[:, 0, 2] - a[:, 2, 0]) / s,
+                (a[:, 0, 1] + a[:, 1, 0]) / s,
+                0.25 * s,
+                (a[:, 1, 2] + a[:, 2, 1]) / s,
+            ],
+            1,
+        )
+    if c3.any():
+        a = m[c3]
+        s = np.sqrt(1.0 + a[:, 2, 2] - a[:, 0, 0] - a[:, 1, 1]) * 2
+        q[c3] = np.stack(
+            [
+                (a[:, 1, 0] - a[:, 0, 1]) / s,
+                (a[:, 0, 2] + a[:, 2, 0]) / s,
+                (a[:, 1, 2] + a[:, 2, 1]) / s,
+                0.25 * s,
+            ],
+            1,
+        )
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 0] < 0] *= -1
+    return q
 
 
 def transform_points(T_a_b: ArrayLike, points_b: ArrayLike) -> NDArray[np.float64]:
