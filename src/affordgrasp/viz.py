@@ -121,8 +121,9 @@ def draw_top_view(
         px = to_px(points_robot[order, :2]).astype(int)
         if labels is not None:
             lab = labels[order]
-            col = np.array(
-                [_PALETTE[k % len(_PALETTE)] if k >= 0 else (200, 200, 200) for k in lab]
+            palette = np.array(_PALETTE, dtype=np.uint8)
+            col = np.where(
+                (lab >= 0)[:, None], palette[np.maximum(lab, 0) % len(palette)], np.uint8(200)
             )
         elif colors is not None:
             col = colors[order]
