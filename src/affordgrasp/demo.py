@@ -29,6 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     from affordgrasp.commands.extract import write_json_atomic
     from affordgrasp.commands.run import _print_grasp, _print_look
     from affordgrasp.experiments import Look, run_episode
+    from affordgrasp.selection import is_executable
     from affordgrasp.sim.camera import render_overview
     from affordgrasp.viz import affordance_picture, save_picture
 
@@ -44,11 +45,14 @@ def main(argv: list[str] | None = None) -> int:
     def on_look(look: Look) -> None:
         _print_look(look)
         if not looks:
-            reachable = [a for a in look.affordances if a.labels and a.labels.get("arm")]
-            print(f"first look: {len(look.affordances)} affordances, {len(reachable)} reachable")
+            green = [a for a in look.affordances if a.labels and is_executable(a)]
+            print(
+                f"first look: {len(look.affordances)} affordances, {len(green)} reachable and "
+                "collision-free (green)"
+            )
             for a in sorted(look.affordances, key=lambda a: -a.position[2])[:8]:
                 x, y, z = a.position
-                arm = (a.labels or {}).get("arm") or "none"
+                arm = (a.labels or {}).get("arm") if is_executable(a) else "none"
                 print(
                     f"  #{a.id:<3d} at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m  width "
                     f"{a.width * 100:.1f} cm  support {a.support:2d}  arm {arm}"

@@ -7,7 +7,7 @@ import sys
 
 from affordgrasp.commands.extract import write_json_atomic
 from affordgrasp.experiments import MODES, GraspRecord, Look, run_episode
-from affordgrasp.selection import policy_names
+from affordgrasp.selection import is_executable, policy_names
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -43,9 +43,9 @@ def _print_grasp(r: GraspRecord) -> None:
 
 
 def _print_look(look: Look) -> None:
-    feasible = sum(bool(a.labels and a.labels.get("arm")) for a in look.affordances)
+    green = sum(is_executable(a) for a in look.affordances if a.labels)
     print(
-        f"  looked: {len(look.affordances)} affordances, {feasible} reachable",
+        f"  looked: {len(look.affordances)} affordances, {green} reachable and collision-free",
         file=sys.stderr,
         flush=True,
     )
