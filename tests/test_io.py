@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import re
 import struct
-import time
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -350,18 +349,17 @@ def test_a_cloud_without_any_valid_point_raises_empty_cloud_error_naming_the_fil
         read_npz(tmp_path / "void.npz")
 
 
-def test_a_300k_point_binary_ply_reads_in_milliseconds(tmp_path: Path) -> None:
-    """A 640x480 frame (307k points with colours) reads in well under 50 ms (measured ~7 ms)."""
+def test_a_300k_point_binary_ply_reads_back_whole(tmp_path: Path) -> None:
+    """A 640x480 frame (307k points with colours) reads back point for point."""
     scene = cluttered_box_scene(0)
     cloud = frame_to_cloud(scene.render(), scene.intrinsics)
     path = tmp_path / "big.ply"
     write_ply(path, PointCloud(cloud.points, cloud.colors))
     read_ply(path)
-    start = time.perf_counter()
     again = read_ply(path)
-    elapsed = time.perf_counter() - start
     assert len(again) == len(cloud) > 300_000
-    assert elapsed < 0.05
+    np.testing.assert_array_equal(again.points, cloud.points)
+    np.testing.assert_array_equal(again.colors, cloud.colors)
 
 
 # ------------------------------------------------------------------------------------------ PCD

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -537,15 +536,13 @@ def test_segment_rejects_a_bad_camera_position_and_accepts_an_empty_cloud() -> N
     assert empty.n_segments == 0 and empty.normals.shape == (0, 3)
 
 
-def test_a_640x480_frame_is_segmented_within_150_ms() -> None:
-    """A full noisy cluttered frame (about 230k points) goes through step I in well under the
-    time of a camera frame; the budget is ten times the usual time, so only a regression fails."""
+def test_a_full_640x480_frame_is_segmented_the_same_way_every_time() -> None:
+    """A full noisy cluttered frame (about 230k points) goes through step I and gives the same
+    labels on a second run (speed is bench/bench_pipeline.py's job, not a test's)."""
     scene = cluttered_box_scene(1, 6)
     cloud = frame_to_cloud(scene.render(noise_rng=np.random.default_rng(1)), scene.intrinsics)
     assert len(cloud) > 200_000
-    times = []
-    for _ in range(7):
-        t0 = time.perf_counter()
-        segment_frame(cloud, scene.T_robot_camera, scene.box)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.150
+    a = segment_frame(cloud, scene.T_robot_camera, scene.box)
+    b = segment_frame(cloud, scene.T_robot_camera, scene.box)
+    assert a.n_segments >= 3
+    np.testing.assert_array_equal(a.labels, b.labels)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -282,13 +280,13 @@ def test_touching_cuboids_share_a_face() -> None:
     assert gap.min() < 1e-3
 
 
-def test_rendering_a_cluttered_scene_takes_well_under_a_second() -> None:
-    """640x480 with 14 primitives renders in under 1 s (measured ~0.1 s)."""
+def test_rendering_a_cluttered_scene_is_deterministic() -> None:
+    """Rendering the same 640x480 scene twice gives the same depth, colours and labels."""
     scene = cluttered_box_scene(4, 8)
-    scene.render()
-    start = time.perf_counter()
-    scene.render()
-    assert time.perf_counter() - start < 1.0
+    a, b = scene.render(), scene.render()
+    np.testing.assert_array_equal(a.depth, b.depth)
+    np.testing.assert_array_equal(a.rgb, b.rgb)
+    np.testing.assert_array_equal(a.labels, b.labels)
 
 
 def test_scene_spec_carries_the_camera_box_and_objects() -> None:
