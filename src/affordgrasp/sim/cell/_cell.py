@@ -390,13 +390,9 @@ class Cell:
 
 def _set_robot_home(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     """ARMAR-6 in its home pose, servos holding it (``affordgrasp.sim.robot.set_home``)."""
-    from affordgrasp.sim import robot
-    from affordgrasp.sim.robot import _layout, _state
+    from affordgrasp.sim.robot import ArmarLayout, set_home
 
-    # The private fallbacks serve until sim.robot re-exports its state helpers.
-    set_home = getattr(robot, "set_home", _state.set_home)
-    layout = getattr(robot, "ArmarLayout", _layout.ArmarLayout)(prefix=ROBOT_PREFIX)
-    set_home(model, data, layout=layout)
+    set_home(model, data, layout=ArmarLayout(prefix=ROBOT_PREFIX))
 
 
 def build_scene(
