@@ -58,6 +58,24 @@ from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.robot import Arm, Robot
 
 
+def _resample_joint_path(
+    waypoints: NDArray[np.float64], step: float = 0.03
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """A joint polyline (K, 8) resampled every ``step`` rad of the largest joint move, for
+    timing and streaming: the samples, their normalised path parameter s in [0, 1], and the
+    path's length in rad of the largest joint move per segment."""
+    q_path = [waypoints[0]]
+    for a, b in itertools.pairwise(waypoints):
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / step)))
+        q_path += [a + (k / n) * (b - a) for k in range(1, n + 1)]
+    q = np.asarray(q_path)
+    steps = np.max(np.abs(np.diff(q, axis=0)), axis=1) if len(q) > 1 else np.zeros(0)
+    s = np.concatenate([[0.0], np.cumsum(steps)])
+    length = float(s[-1])
+    s = s / length if length > 0 else np.linspace(0.0, 1.0, len(q))
+    return q, s, length
+
+
 class Phase(enum.StrEnum):
     """Phases of one grasp execution, in order; RECOVER is the way back after an abort or a
     failure."""
@@ -782,15 +800,7 @@ class GraspExecutor:
         )
         if waypoints is None:
             raise _PhaseFailure("unreachable", f"{what}: no collision-free joint path")
-        # Resample the polyline every 0.03 rad (largest joint step) for timing and streaming.
-        q_path = [waypoints[0]]
-        for a, b in itertools.pairwise(waypoints):
-            n = max(1, int(np.ceil(np.max(np.abs(b - a)) / 0.03)))
-            q_path += [a + (k / n) * (b - a) for k in range(1, n + 1)]
-        q = np.asarray(q_path)
-        steps = np.max(np.abs(np.diff(q, axis=0)), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(steps)])
-        s = s / s[-1] if s[-1] > 0 else np.linspace(0.0, 1.0, len(q))
+        q, s, _ = _resample_joint_path(waypoints)
         tcp = np.array([self.kinematics.fk(self._arm, qk).translation for qk in q])
         R0 = self.kinematics.fk(self._arm, q[0]).rotation()
         R1 = self.kinematics.fk(self._arm, q[-1]).rotation()
@@ -1051,15 +1061,8 @@ class GraspExecutor:
         )
         if waypoints is None:
             raise _PhaseFailure("unreachable", f"{what}: no collision-free joint path")
-        q_path = [waypoints[0]]
-        for a, b in itertools.pairwise(waypoints):
-            n = max(1, int(np.ceil(np.max(np.abs(b - a)) / 0.03)))
-            q_path += [a + (k / n) * (b - a) for k in range(1, n + 1)]
-        q = np.asarray(q_path)
-        steps = np.max(np.abs(np.diff(q, axis=0)), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(steps)])
-        s /= s[-1]
-        duration = max(0.5, _MIN_JERK_PEAK * float(np.sum(steps)) / self.config.idle_joint_speed)
+        q, s, length = _resample_joint_path(waypoints)
+        duration = max(0.5, _MIN_JERK_PEAK * length / self.config.idle_joint_speed)
         traj = _Trajectory(duration * _inverse_min_jerk(s), q)
         self._phase_deadline = max(self._phase_deadline, self.robot.time() + duration + 2.0)
         t = 0.0
