@@ -259,16 +259,27 @@ def oriented_bounding_boxes(point_sets: Sequence[NDArray[np.float64]]) -> list[O
         angle = np.where(tie, np.mod(np.arctan2(dirs[:, 1], dirs[:, 0]), np.pi / 2), np.inf)
         order = np.lexsort((np.arange(len(H)), angle, group))
         first = order[np.searchsorted(group[order], np.arange(len(hulls)))]
+        # Every set's extent along its chosen u, v and z, in one pass over all points.
+        U = dirs[first]
+        V = np.stack([-U[:, 1], U[:, 0]], axis=1)
+        P = np.concatenate([point_sets[k] for k in owners])
+        n_pts = np.array([len(point_sets[k]) for k in owners])
+        p_starts = np.concatenate([[0], np.cumsum(n_pts)[:-1]])
+        owner_of = np.repeat(np.arange(len(owners)), n_pts)
+        local = np.stack(
+            [
+                P[:, 0] * U[owner_of, 0] + P[:, 1] * U[owner_of, 1],
+                P[:, 0] * V[owner_of, 0] + P[:, 1] * V[owner_of, 1],
+                P[:, 2],
+            ],
+            axis=1,
+        )
+        lo = np.minimum.reduceat(local, p_starts, axis=0)
+        hi = np.maximum.reduceat(local, p_starts, axis=0)
+        mid = (lo + hi) / 2
         for j, k in enumerate(owners):
-            u = dirs[first[j]]
-            p = point_sets[k]
-            v = np.array([-u[1], u[0]])
-            pu_k = p[:, 0] * u[0] + p[:, 1] * u[1]
-            pv_k = p[:, 0] * v[0] + p[:, 1] * v[1]
-            lo = np.array([pu_k.min(), pv_k.min(), p[:, 2].min()])
-            hi = np.array([pu_k.max(), pv_k.max(), p[:, 2].max()])
-            mid = (lo + hi) / 2
+            u, v = U[j], V[j]
             axes = np.array([[u[0], v[0], 0.0], [u[1], v[1], 0.0], [0.0, 0.0, 1.0]])
-            center = np.array([*(mid[0] * u + mid[1] * v), mid[2]])
-            out[k] = _sorted_box(center, axes, hi - lo)
+            center = np.array([*(mid[j, 0] * u + mid[j, 1] * v), mid[j, 2]])
+            out[k] = _sorted_box(center, axes, hi[j] - lo[j])
     return [b for b in out if b is not None]
