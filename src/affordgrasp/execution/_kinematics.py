@@ -9,7 +9,7 @@ the paper allows (``BoxSpec``). Objects are unknown, so they are not in this mod
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 
 import mink
@@ -1006,20 +1006,16 @@ def _add_known_box(
     )
     th = c.table_thickness
     hx, hy = sx / 2 + t + c.table_overhang, sy / 2 + t + c.table_overhang
-    parts: Sequence[tuple[str, list[float], list[float]]] = (
-        ("floor", [0, 0, -sz / 2 - t / 2], [sx / 2 + t, sy / 2 + t, t / 2]),
-        ("wall_front", [sx / 2 + t / 2, 0, 0], [t / 2, sy / 2 + t, sz / 2]),
-        ("wall_back", [-sx / 2 - t / 2, 0, 0], [t / 2, sy / 2 + t, sz / 2]),
-        ("wall_left", [0, sy / 2 + t / 2, 0], [sx / 2, t / 2, sz / 2]),
-        ("wall_right", [0, -sy / 2 - t / 2, 0], [sx / 2, t / 2, sz / 2]),
-        ("table", [0, 0, -sz / 2 - t - th / 2], [hx, hy, th / 2]),
-    )
+    parts = [
+        *box.wall_parts(t),
+        ("table", (0.0, 0.0, -sz / 2 - t - th / 2), (hx, hy, th / 2)),
+    ]
     for part, pos, half in parts:
         body.add_geom(
             name=f"{_OBSTACLE_PREFIX}{name}/{part}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            pos=pos,
-            size=half,
+            pos=list(pos),
+            size=list(half),
             contype=_OBSTACLE_CONTYPE,
             conaffinity=_OBSTACLE_CONAFFINITY,
             margin=margin,

@@ -69,6 +69,26 @@ class BoxSpec:
         out: NDArray[np.float64] = np.min(half - np.abs(p[..., :2]), axis=-1)
         return out
 
+    def wall_parts(
+        self, thickness: float
+    ) -> list[tuple[str, tuple[float, float, float], tuple[float, float, float]]]:
+        """The open box around this inner volume as boxes: (name, centre, half size), m, in the
+        box frame (origin at the inner centre); floor and walls start at the inner boundary.
+
+        ``wall_front`` is at +x, ``wall_back`` at -x, ``wall_left`` at +y, ``wall_right`` at -y.
+        """
+        if not thickness > 0:
+            raise InputError(f"wall thickness must be > 0 m, got {thickness}")
+        sx, sy, sz = self.size
+        t = thickness
+        return [
+            ("floor", (0.0, 0.0, -sz / 2 - t / 2), (sx / 2 + t, sy / 2 + t, t / 2)),
+            ("wall_front", (sx / 2 + t / 2, 0.0, 0.0), (t / 2, sy / 2 + t, sz / 2)),
+            ("wall_back", (-sx / 2 - t / 2, 0.0, 0.0), (t / 2, sy / 2 + t, sz / 2)),
+            ("wall_left", (0.0, sy / 2 + t / 2, 0.0), (sx / 2, t / 2, sz / 2)),
+            ("wall_right", (0.0, -sy / 2 - t / 2, 0.0), (sx / 2, t / 2, sz / 2)),
+        ]
+
     def to_dict(self) -> dict[str, object]:
         return {"center": list(self.center), "size": list(self.size), "yaw": self.yaw}
 

@@ -135,22 +135,15 @@ def _add_arena(spec: mujoco.MjSpec) -> None:
 def _add_box_on_table(spec: mujoco.MjSpec, name: str, box: BoxSpec, config: CellConfig) -> None:
     """An open box (floor and four walls of ``config.wall``) around ``box``, on its own table."""
     t = config.wall
-    sx, sy, sz = box.size
+    sx, sy, _ = box.size
     quat = [float(np.cos(box.yaw / 2)), 0.0, 0.0, float(np.sin(box.yaw / 2))]
     body = spec.worldbody.add_body(name=f"cell/{name}", pos=list(box.center), quat=quat)
-    geoms: list[tuple[str, list[float], list[float]]] = [
-        ("floor", [0, 0, -sz / 2 - t / 2], [sx / 2 + t, sy / 2 + t, t / 2]),
-        ("wall_front", [sx / 2 + t / 2, 0, 0], [t / 2, sy / 2 + t, sz / 2]),
-        ("wall_back", [-sx / 2 - t / 2, 0, 0], [t / 2, sy / 2 + t, sz / 2]),
-        ("wall_left", [0, sy / 2 + t / 2, 0], [sx / 2, t / 2, sz / 2]),
-        ("wall_right", [0, -sy / 2 - t / 2, 0], [sx / 2, t / 2, sz / 2]),
-    ]
-    for part, pos, half in geoms:
+    for part, pos, half in box.wall_parts(t):
         body.add_geom(
             name=f"cell/{name}/{part}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            pos=pos,
-            size=half,
+            pos=list(pos),
+            size=list(half),
             rgba=_BOX_RGBA,
             friction=[0.6, 0.005, 0.0001],
             margin=config.margin,
