@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
             img = affordance_picture(
                 look.affordances,
                 look.scene,
-                image=look.rgb,  # type: ignore[arg-type]
+                image=look.rgb,
                 points_robot=None if seg is None else seg.cloud.points,
                 labels=None if seg is None else seg.labels,
             )

@@ -97,10 +97,6 @@ class Pipeline:
         """Forget past frames (after the scene changed, e.g. after a grasp)."""
         self._filter.reset()
 
-    def set_camera_pose(self, scene: SceneSpec) -> None:
-        """Use a new camera pose (the robot moved its head) for the following frames."""
-        self.scene = scene
-
     def segment(self, cloud_camera: PointCloud) -> Segmentation:
         """Step I only: robot frame, crop, clean and segment one frame."""
         return segment_frame(

@@ -109,18 +109,6 @@ def get_extractor(name: str, config: ExtractorConfig | None = None) -> Affordanc
     return factory(config if config is not None else ExtractorConfig())
 
 
-# One-entry cache: every extractor of a segment asks for the same OOBB of the same array.
-_OBB_CACHE: list[tuple[NDArray[np.float64], OrientedBox]] = []
-
-
-def _segment_obb(p: NDArray[np.float64]) -> OrientedBox:
-    if _OBB_CACHE and _OBB_CACHE[0][0] is p:
-        return _OBB_CACHE[0][1]
-    obb = oriented_bounding_box(p)
-    _OBB_CACHE[:] = [(p, obb)]  # holding p keeps its id from being reused
-    return obb
-
-
 def _oobb_axis(
     obb: OrientedBox, config: ExtractorConfig, rng: np.random.Generator
 ) -> NDArray[np.float64]:
@@ -224,7 +212,7 @@ class OobbExtractor:
         if len(p) == 0:
             return []
         cfg = self.config
-        obb = _segment_obb(p)
+        obb = oriented_bounding_box(p)
         if _too_small(len(p), float(obb.extent[np.abs(obb.R[2]) < 0.5].max()), cfg):
             return []
         axis = _oobb_axis(obb, cfg, rng)
@@ -271,7 +259,7 @@ class PcaExtractor:
         p, n = check_segment(points_robot, normals, "pca extractor")
         if len(p) < self.config.min_points:
             return []
-        obb = _segment_obb(p)
+        obb = oriented_bounding_box(p)
         if _too_small(len(p), float(obb.extent[np.abs(obb.R[2]) < 0.5].max()), self.config):
             return []
         axes = pca(p)
@@ -491,5 +479,4 @@ def extract_affordances(
             p_seg, n_seg = points[idx], normals[idx]
             for e in chosen:
                 out.extend(e.extract(p_seg, n_seg, label, box=box, rng=rng))
-    _OBB_CACHE.clear()
     return [g.with_(id=i) for i, g in enumerate(out)]

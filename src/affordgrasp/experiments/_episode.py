@@ -16,6 +16,7 @@ from typing import Literal
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from PIL import Image
 
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.errors import InputError
@@ -89,7 +90,7 @@ class Look:
     affordances: list[GraspAffordance]
     segmentation: Segmentation | None
     scene: SceneSpec
-    rgb: object | None
+    rgb: Image.Image | None
     chosen: GraspAffordance | None
 
 

@@ -1,0 +1,89 @@
+"""Step V: the selection policies and the memory of failed grasps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from affordgrasp.affordances import GraspAffordance, grasp_frame
+from affordgrasp.errors import InputError
+from affordgrasp.geometry import BoxSpec
+from affordgrasp.io import PointCloud
+from affordgrasp.perception import Segmentation
+from affordgrasp.selection import (
+    ClearanceAware,
+    FailureMemory,
+    HighestFirst,
+    SelectionContext,
+    get_policy,
+    policy_names,
+)
+
+BOX = BoxSpec(center=(0.62, 0.0, 0.91), size=(0.4, 0.56, 0.22))
+
+
+def grasp(x: float, y: float, z: float, *, segment: int = 0, ok: bool = True) -> GraspAffordance:
+    T = grasp_frame(np.array([x, y, z]), np.array([0, 0, -1.0]), np.array([1.0, 0, 0]))
+    labels = {"reachable": ok, "collision_free": ok, "arm": "right" if ok else None}
+    return GraspAffordance(T, 0.05, segment, "oobb", 0.8, 10, 0, labels)
+
+
+def test_highest_takes_the_highest_executable_affordance() -> None:
+    """The paper's heuristic picks the highest grasp among those an arm can take."""
+    low, high, higher_but_red = (
+        grasp(0.6, 0, 0.85),
+        grasp(0.7, 0.1, 0.9),
+        grasp(0.6, -0.1, 0.95, ok=False),
+    )
+    chosen = HighestFirst().select([low, high, higher_but_red], SelectionContext(BOX))
+    assert chosen is high
+
+
+def test_the_failure_memory_makes_the_heuristic_skip_a_failed_spot() -> None:
+    """After a failure at the highest grasp, the heuristic takes the next one; once three
+    newer failures push it out of the last three, the old spot is allowed again."""
+    high, low = grasp(0.7, 0.1, 0.9), grasp(0.55, -0.1, 0.85)
+    memory = FailureMemory()
+    memory.record(high.T_robot_grasp, "missed")
+    context = SelectionContext(BOX, memory)
+    assert HighestFirst().select([high, low], context) is low
+    for k in range(3):
+        memory.record(grasp(0.45, 0.2 - 0.05 * k, 0.85).T_robot_grasp, "missed")
+    assert HighestFirst().select([high, low], context) is high
+
+
+def test_no_policy_chooses_when_nothing_is_executable() -> None:
+    """Only red (unreachable or colliding) affordances: every policy returns None."""
+    reds = [grasp(0.6, 0, 0.9, ok=False), grasp(0.7, 0, 0.88, ok=False)]
+    for name in policy_names():
+        assert get_policy(name).select(reds, SelectionContext(BOX)) is None
+
+
+def test_clearance_prefers_a_free_object_to_a_higher_covered_one() -> None:
+    """A grasp whose finger volumes are full of another segment's points loses to a lower grasp
+    with free space around it, although the heuristic would take the higher one."""
+    rng = np.random.default_rng(0)
+    covered = grasp(0.62, 0.0, 0.90, segment=0)
+    free = grasp(0.62, 0.18, 0.86, segment=1)
+    # Segment 0: a pipe top under the covered grasp; segment 2: an object right beside it,
+    # reaching above it where the fingers must go; segment 1: the free object.
+    pts = [
+        rng.normal([0.62, 0.0, 0.90], [0.01, 0.03, 0.002], (150, 3)),
+        rng.normal([0.62, 0.18, 0.86], [0.01, 0.03, 0.002], (150, 3)),
+        rng.uniform([0.57, -0.05, 0.88], [0.67, 0.05, 0.97], (400, 3)),
+    ]
+    labels = np.concatenate([np.full(150, 0), np.full(150, 1), np.full(400, 2)]).astype(np.int32)
+    points = np.concatenate(pts).astype(np.float32)
+    seg = Segmentation(
+        PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
+        np.zeros(len(points), np.float32), np.array([0.1, 0.0, 1.7]),
+    )  # fmt: skip
+    context = SelectionContext(BOX, FailureMemory(), seg)
+    assert HighestFirst().select([covered, free], context) is covered
+    assert ClearanceAware().select([covered, free], context) is free
+
+
+def test_unknown_policy_names_are_refused_with_the_choices() -> None:
+    """get_policy names the registered policies when asked for one that does not exist."""
+    with pytest.raises(InputError, match=r"clearance.*highest|highest.*clearance"):
+        get_policy("telepathy")
