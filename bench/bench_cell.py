@@ -1,7 +1,10 @@
 """The simulated work cell against its targets, measured in one run on this machine.
 
 - build and settle a 6-object scene with ARMAR-6: target < 10 s (one core);
-- physics speed with the robot and 6 objects in contact: target >= 20x real time;
+- physics speed with the robot and 6 objects in contact: target >= 20x real time. Three
+  workloads per scene: the pile at rest with every body awake (each contact solved every
+  step), the cell's default (island sleeping after settling) with the pile at rest, and the
+  default while the right arm sweeps to and fro above the box;
 - `scene` + `extract` coverage over many seeds, generated and user objects: target >= 95%.
 
     python bench/bench_cell.py [--seeds N] [--coverage-seeds N]
@@ -16,6 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -23,21 +27,43 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.cli import main as cli
 from affordgrasp.experiments import Coverage, score_affordances
-from affordgrasp.sim.cell import CellConfig, build_scene
+from affordgrasp.sim.cell import ROBOT_PREFIX, Cell, CellConfig, build_scene
 from affordgrasp.sim.objects import generate_objects
+from affordgrasp.sim.robot import ArmarLayout
+
+WORKLOADS = ("awake", "sleeping", "arm moving")
 
 
-def build_and_speed(seed: int) -> tuple[float, float]:
+def _speed(cell: Cell, seconds: float, *, sweep: bool = False) -> float:
+    """Simulated seconds per wall-clock second over ``seconds`` of robot time."""
+    m, d = cell.model, cell.data
+    layout = ArmarLayout(prefix=ROBOT_PREFIX)
+    act = [m.actuator(a).id for a in layout.arm_actuators("right")]
+    home = d.ctrl[act].copy()
+    dt = m.opt.timestep
+    n = round(seconds / dt)
+    t0 = time.perf_counter()
+    for k in range(0, n, 10):
+        if sweep:  # shoulder and elbow swing 0.3 rad at 0.5 Hz: the arm passes over the box
+            phase = np.sin(2 * np.pi * 0.5 * k * dt)
+            d.ctrl[act[0]] = home[0] + 0.3 * phase
+            d.ctrl[act[3]] = home[3] + 0.3 * phase
+        cell.step(10)
+    return n * dt / (time.perf_counter() - t0)
+
+
+def build_and_speed(seed: int) -> tuple[float, dict[str, float]]:
+    """Build-and-settle time, s, and the physics speed of each workload, x real time."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     objects = generate_objects(rng, 6)
-    cell, _ = build_scene(objects, seed=rng, config=CellConfig(robot=True))
+    cell, _ = build_scene(objects, seed=rng, config=CellConfig(robot=True, sleep=False))
     build_s = time.perf_counter() - t0
-    n = 2500  # 5 s of simulated time with the settled pile in contact
-    t0 = time.perf_counter()
-    cell.step(n)
-    wall = time.perf_counter() - t0
-    return build_s, n * cell.model.opt.timestep / wall
+    speeds = {"awake": _speed(cell, 5.0)}
+    cell.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP  # the default: CellConfig.sleep
+    speeds["sleeping"] = _speed(cell, 5.0)
+    speeds["arm moving"] = _speed(cell, 5.0, sweep=True)
+    return build_s, speeds
 
 
 def user_meshes(folder: Path) -> list[str]:
@@ -97,23 +123,29 @@ def main(argv: list[str] | None = None) -> int:
         "--coverage-seeds", type=int, default=10, help="scenes scored per kind (default 10)"
     )
     args = ap.parse_args(argv)
-    builds, speeds = [], []
+    builds: list[float] = []
+    speeds: dict[str, list[float]] = {w: [] for w in WORKLOADS}
     for s in range(args.seeds):
         b, x = build_and_speed(s)
         builds.append(b)
-        speeds.append(x)
-        print(f"seed {s}: build+settle {b:5.2f} s, physics {x:5.1f}x real time", flush=True)
+        for w in WORKLOADS:
+            speeds[w].append(x[w])
+        each = ", ".join(f"{w} {x[w]:5.1f}x" for w in WORKLOADS)
+        print(f"seed {s}: build+settle {b:5.2f} s; physics (x real time) {each}", flush=True)
     print(
         f"build+settle: median {np.median(builds):.2f} s, max {max(builds):.2f} s (target < 10 s)"
     )
-    print(
-        f"physics: median {np.median(speeds):.1f}x, min {min(speeds):.1f}x real time "
-        "(target >= 20x)"
-    )
+    for w in WORKLOADS:
+        print(
+            f"physics, {w}: median {np.median(speeds[w]):.1f}x, min {min(speeds[w]):.1f}x "
+            "real time (target >= 20x)"
+        )
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         meshes = user_meshes(tmp / "meshes")
         for label, objs in (("generated", None), ("user meshes", meshes)):
+            if args.coverage_seeds <= 0:
+                break
             total = Coverage(0, 0, 0, 0)
             for s in range(100, 100 + args.coverage_seeds):
                 total = total + scene_extract(tmp / label.replace(" ", "_"), s, objs)

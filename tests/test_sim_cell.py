@@ -98,6 +98,33 @@ def test_the_pile_steps_a_second_without_warnings_or_nans(pile: Cell) -> None:
     assert np.abs(after - before).max() < 5e-3
 
 
+@pytest.mark.parametrize("sleep", [True, False])
+def test_a_resting_stack_sleeps_and_wakes_as_one_island_when_pushed(sleep: bool) -> None:
+    """With sleeping on (the default), a stack at rest sleeps; a force on the lower object
+    wakes the upper one too, through their contact, and both rise together. With it off,
+    nothing ever sleeps."""
+    import mujoco
+
+    stack = [_cube(0.05).renamed("a"), _cube(0.03).renamed("b")]
+    cell, _ = build_scene(stack, seed=3, config=CellConfig(sleep=sleep))
+    m, d = cell.model, cell.data
+    a, b = (m.body(body_name(o)).id for o in stack)
+    qa, qb = (m.jnt_qposadr[m.body_jntadr[i]] for i in (a, b))
+    d.qpos[qb : qb + 3] = d.qpos[qa : qa + 3] + np.array(
+        [0.0, 0.0, 0.0801]
+    )  # the test stacks b on a
+    d.qpos[qb + 3 : qb + 7] = d.qpos[qa + 3 : qa + 7]
+    mujoco.mj_forward(m, d)
+    cell.step(1000)
+    assert list(d.body_awake[[a, b]]) == ([0, 0] if sleep else [1, 1])
+    z0 = d.xpos[[a, b], 2].copy()
+    d.xfrc_applied[a, 2] = 10.0  # more than both weights
+    cell.step(100)
+    assert list(d.body_awake[[a, b]]) == [1, 1]
+    rise = d.xpos[[a, b], 2] - z0
+    assert rise[0] > 0.1 and abs(rise[1] - rise[0]) < 0.005, rise
+
+
 def test_the_same_seed_gives_the_same_scene_and_another_seed_another() -> None:
     """Building twice from one seed gives bit-identical object poses."""
 

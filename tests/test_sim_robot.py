@@ -43,7 +43,13 @@ def _assert_clean(data: object) -> None:
 
 
 def test_urdf_is_cleaned_into_a_cache_outside_the_repo() -> None:
-    """The cleaned URDF loads in MuJoCo's parser, points at the package's meshes, has no hands."""
+    """The cleaned URDF loads in MuJoCo's parser, points at the package's meshes, has no hands.
+
+    The meshes are those of the ``armar`` package this interpreter imports, even when another
+    virtual environment (another clone) has written its own cleaned URDF into the same cache.
+    """
+    import armar
+
     path = robot.cleaned_urdf()
     repo = Path(__file__).resolve().parents[1]
     assert repo not in path.resolve().parents
@@ -51,6 +57,8 @@ def test_urdf_is_cleaned_into_a_cache_outside_the_repo() -> None:
     assert all("," not in o.get("rpy", "") for o in root.iter("origin"))
     meshes = [m.get("filename", "") for m in root.iter("mesh")]
     assert meshes and all(Path(f).is_absolute() and Path(f).is_file() for f in meshes)
+    package = Path(armar.__file__).resolve().parent
+    assert all(package in Path(f).resolve().parents for f in meshes)
     assert not [link for link in root.iter("link") if "hand" in link.get("name", "")]
     mtime = path.stat().st_mtime_ns
     assert robot.cleaned_urdf() == path and path.stat().st_mtime_ns == mtime

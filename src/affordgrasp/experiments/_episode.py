@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
@@ -43,8 +42,8 @@ class EpisodeConfig:
         max_failures: Cancel after this many failed grasp executions (the paper: 10).
         max_sim_time_s: Cancel after this much robot time, s (the paper: 10 min).
         settle_s: Robot time given to the scene after an execution before it is judged, s.
-        sleep: Let resting bodies sleep in the physics (woken by any contact): a pile at rest
-            costs nothing while the arm moves. Off reproduces the plain solver.
+        sleep: Let resting bodies sleep in the physics (``CellConfig.sleep``, woken by any
+            contact): a pile at rest costs nothing while the arm moves.
         pipeline: Perception and affordance settings.
     """
 
@@ -133,9 +132,7 @@ def run_episode(
     specs = [load_object(f).renamed(f"user{i}_{Path(f).stem}") for i, f in enumerate(objects)]
     if len(specs) < cfg.n_objects:
         specs += generate_objects(rng, cfg.n_objects - len(specs))
-    cell, _ = build_scene(specs, seed=rng, config=CellConfig(robot=True))
-    if cfg.sleep:
-        cell.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+    cell, _ = build_scene(specs, seed=rng, config=CellConfig(robot=True, sleep=cfg.sleep))
     if on_start is not None:
         on_start(cell)
     robot = SimRobot(cell, camera_noise_seed=seed)

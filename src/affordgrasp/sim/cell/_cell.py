@@ -401,10 +401,16 @@ def build_scene(
     seed: int | np.random.Generator,
     config: CellConfig | None = None,
 ) -> tuple[Cell, tuple[DropRecord, ...]]:
-    """A cell with ``objects`` dropped into the source box and settled; same seed, same pile."""
+    """A cell with ``objects`` dropped into the source box and settled; same seed, same pile.
+
+    Settling runs with every body awake (so piles do not depend on sleeping); afterwards
+    resting bodies may sleep when ``config.sleep`` (the default).
+    """
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     cell = Cell(objects, config=config)
     records = cell.drop_objects(rng)
+    if cell.config.sleep:
+        cell.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     return cell, records
 
 

@@ -70,6 +70,10 @@ class CellConfig:
         impratio: Frictional-to-normal impedance ratio, as the robot's hands were tuned with.
         margin: Contact margin of the static cell geoms (tables, boxes, floor), m.
         settle: When dropping and settling stop.
+        sleep: Once the pile has settled, let resting bodies sleep (MuJoCo's island sleeping,
+            as Bullet and PhysX do by default): an island at rest costs no contact or solver
+            work until an awake body touches it, which wakes the whole island. Grasps are
+            computed in full, and so is everything that moves. False keeps every body awake.
     """
 
     robot: bool = False
@@ -85,6 +89,7 @@ class CellConfig:
     impratio: float = 10.0
     margin: float = 0.0005
     settle: SettleConfig = field(default_factory=SettleConfig)
+    sleep: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.source_box, BoxSpec) or not isinstance(self.target_box, BoxSpec):

@@ -2,11 +2,14 @@
 
 The package's files are never copied into this repository: the cleaned URDF is written into
 a cache directory (``$AFFORDGRASP_CACHE`` or ``~/.cache/affordgrasp``), keyed by the package
-version and by ``CLEANER_VERSION``, and it points at the package's own mesh files.
+version, by where the package is installed and by ``CLEANER_VERSION``, and it points at the
+package's own mesh files (absolute paths, hence the install location in the key: two
+virtual environments share one cache).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import tempfile
@@ -74,7 +77,8 @@ def cleaned_urdf(robot: str = "armar6") -> Path:
         version = metadata.version("armar")
     except metadata.PackageNotFoundError:
         version = "unknown"
-    out = cache_dir() / f"armar-{version}" / f"{robot}-clean-v{CLEANER_VERSION}.urdf"
+    where = hashlib.sha1(str(src.resolve()).encode()).hexdigest()[:12]
+    out = cache_dir() / f"armar-{version}" / f"{robot}-clean-v{CLEANER_VERSION}-{where}.urdf"
     if out.is_file() and out.stat().st_mtime >= src.stat().st_mtime:
         return out
     text = _clean(src)
