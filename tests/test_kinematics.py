@@ -95,18 +95,18 @@ def test_symmetric_ik_takes_the_turned_grasp_when_only_that_one_is_reachable(
 
 
 def test_home_is_free_and_a_hand_in_a_box_wall_collides(kin: ArmKinematics) -> None:
-    """At home neither arm touches anything; a TCP 2 cm inside the source box's front wall puts
+    """At home neither arm touches anything; a TCP inside the source box's right wall puts
     the hand into it, found with and without IK."""
     for arm in ("right", "left"):
         assert kin.collisions(arm, kin.home(arm)) == ()
-    wall_x = DEFAULT_SOURCE_BOX.center[0] + DEFAULT_SOURCE_BOX.size[0] / 2
-    T = _top_down((wall_x + 0.005, -0.1, 0.95), 90.0)
+    wall_y = DEFAULT_SOURCE_BOX.center[1] - DEFAULT_SOURCE_BOX.size[1] / 2
+    T = _top_down((DEFAULT_SOURCE_BOX.center[0] - 0.05, wall_y - 0.005, 0.95), 0.0)
     hits = kin.hand_collisions("right", T)
-    assert any("source_box/wall_front" in c.geom2 for c in hits)
+    assert any("source_box/wall_right" in c.geom2 for c in hits)
     r = kin.solve_ik("right", T, q_seed=kin.home("right"))
-    assert r.success
+    assert r.success, r.reason
     contacts = kin.collisions("right", r.q)
-    assert any("source_box/wall_front" in c.geom2 for c in contacts)
+    assert any("source_box/wall_right" in c.geom2 for c in contacts)
     assert all(c.distance < 0 for c in contacts)
 
 
@@ -222,14 +222,16 @@ def test_joint_path_goes_around_the_box_walls_when_the_straight_one_collides(
 def test_seen_points_in_the_way_of_the_hand_make_a_grasp_not_collision_free(
     kin: ArmKinematics,
 ) -> None:
-    """A block of seen points where the wrist passes on the way down makes the grasp
-    infeasible; the same points far away, or the grasped object's own top, do not."""
+    """Blocks of seen points where the wrist passes on the way down (on both sides, so that
+    turning the hand does not help) make the grasp infeasible; the same points far away, or
+    the grasped object's own top, do not."""
     a = _affordance((0.62, 0.05, 0.9), (0.0, 1.0, 0.0)).with_(segment=3)
     q = {arm: kin.home(arm) for arm in ("right", "left")}
     rng = np.random.default_rng(0)
     block = rng.uniform(-0.02, 0.02, size=(300, 3))
     own_top = np.array([0.62, 0.05, 0.91]) + block * [1.0, 1.0, 0.25]
-    in_the_way = np.array([0.62, -0.125, 0.97]) + block  # under the wrist, 7 cm above the grasp
+    # Under the wrist, 7 cm above the grasp, whichever way the hand is turned.
+    in_the_way = np.vstack([np.array([0.62, y, 0.97]) + block for y in (-0.125, 0.225)])
     far = np.array([0.5, 0.22, 0.85]) + block
     labels_own = np.full(len(own_top), 3)
 
@@ -243,7 +245,7 @@ def test_seen_points_in_the_way_of_the_hand_make_a_grasp_not_collision_free(
     assert label(np.vstack([own_top, far]), np.concatenate([labels_own, np.full(300, 5)]))[
         "collision_free"
     ]
-    blocked = label(np.vstack([own_top, in_the_way]), np.concatenate([labels_own, np.full(300, 5)]))
+    blocked = label(np.vstack([own_top, in_the_way]), np.concatenate([labels_own, np.full(600, 5)]))
     assert not blocked["collision_free"] and "seen points" in str(blocked["reason"])
 
 
@@ -264,8 +266,10 @@ def test_an_arm_that_cannot_reach_the_target_box_takes_no_grasp(kin: ArmKinemati
 def test_a_hand_reaching_over_a_wall_is_caught_on_its_way_down(kin: ArmKinematics) -> None:
     """Fingers reaching out over the back wall, below its rim: the pose itself touches nothing,
     but the hand cannot get there from above without crossing the wall."""
-    # Seen in a generated scene: the left hand tilted 15°, turned to point its fingers back.
-    T = SE3(np.array([0.1271, 0.0364, 0.9903, -0.0436, 0.4977, 0.0993, 0.976]))
+    # Seen in a generated scene: the left hand tilted 15°, turned to point its fingers back,
+    # there 8 cm from the back wall (placed the same way relative to today's box).
+    back_x = DEFAULT_SOURCE_BOX.center[0] - DEFAULT_SOURCE_BOX.size[0] / 2
+    T = SE3(np.array([0.1271, 0.0364, 0.9903, -0.0436, back_x + 0.0777, 0.0993, 0.976]))
     assert kin.hand_collisions("left", T) == ()
     swept = kin.hand_sweep_collisions("left", T, top_z=1.08)
     assert swept is not None
@@ -273,3 +277,31 @@ def test_a_hand_reaching_over_a_wall_is_caught_on_its_way_down(kin: ArmKinematic
     assert 0.0 < height < 0.1 and any("wall_back" in c.geom2 for c in hits)
     clear = SE3.from_rotation_and_translation(T.rotation(), [0.62, 0.0, 0.976])
     assert kin.hand_sweep_collisions("left", clear, top_z=1.08) is None
+
+
+def test_body_spheres_cover_every_arm_and_hand_geom(kin: ArmKinematics) -> None:
+    """Points sampled inside each collision primitive of both arms and hands, at home and at
+    another pose, all lie inside the self filter's spheres; the spheres stay close to the
+    robot (no sphere reaches far beyond the primitives)."""
+    import mujoco
+
+    rng = np.random.default_rng(0)
+    q_bent = {arm: kin.home(arm) + rng.uniform(-0.3, 0.3, 8) for arm in ("right", "left")}
+    for q in ({}, q_bent):
+        spheres = kin.body_spheres(q, margin=0.0)
+        m, d = kin._cmodel, kin._cdata  # the self-model's geoms at q (set by body_spheres)
+        arm_geoms = np.flatnonzero(kin._c_arm_geom["right"] | kin._c_arm_geom["left"])
+        assert len(spheres) >= len(arm_geoms)
+        for g in arm_geoms:
+            size, t = m.geom_size[g], int(m.geom_type[g])
+            local = rng.uniform(-1, 1, (400, 3))
+            if t == mujoco.mjtGeom.mjGEOM_BOX:
+                local *= size[:3]
+            elif t == mujoco.mjtGeom.mjGEOM_SPHERE:
+                local = local[np.linalg.norm(local, axis=1) <= 1] * size[0]
+            else:  # capsule or cylinder: radius size[0], half-length size[1] along z
+                local = local[np.hypot(local[:, 0], local[:, 1]) <= 1] * [size[0], size[0], size[1]]
+            world = local @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
+            dist = np.linalg.norm(world[:, None] - spheres[None, :, :3], axis=2)
+            assert (dist <= spheres[None, :, 3] + 1e-9).any(axis=1).all(), m.geom(g).name
+        assert spheres[:, 3].max() < 0.15

@@ -52,6 +52,17 @@ def test_the_failure_memory_makes_the_heuristic_skip_a_failed_spot() -> None:
     assert HighestFirst().select([high, low], context) is high
 
 
+def test_every_policy_skips_a_spot_that_just_failed() -> None:
+    """Right after a grasp failed at a spot, no policy takes an affordance within 5 cm of it,
+    even when it is the only one left."""
+    only = grasp(0.7, 0.1, 0.9)
+    memory = FailureMemory()
+    memory.record(grasp(0.72, 0.1, 0.9).T_robot_grasp, "missed")
+    for name in policy_names():
+        assert get_policy(name).select([only], SelectionContext(BOX, memory)) is None, name
+        assert get_policy(name).select([only], SelectionContext(BOX)) is only, name
+
+
 def test_no_policy_chooses_when_nothing_is_executable() -> None:
     """Only red (unreachable or colliding) affordances: every policy returns None."""
     reds = [grasp(0.6, 0, 0.9, ok=False), grasp(0.7, 0, 0.88, ok=False)]
@@ -81,6 +92,28 @@ def test_clearance_prefers_a_free_object_to_a_higher_covered_one() -> None:
     context = SelectionContext(BOX, FailureMemory(), seg)
     assert HighestFirst().select([covered, free], context) is covered
     assert ClearanceAware().select([covered, free], context) is free
+
+
+def test_clearance_turns_to_another_object_after_two_failures_on_one() -> None:
+    """Two failed grasps on a long plate (at spots 10 cm from the candidate, so outside the
+    spot radius) make the clearance policy take a lower, fresh object; one failure does not."""
+    rng = np.random.default_rng(1)
+    plate = rng.uniform([0.50, -0.02, 0.83], [0.80, 0.02, 0.84], (600, 3))
+    other = rng.normal([0.62, 0.20, 0.82], [0.01, 0.03, 0.002], (150, 3))
+    points = np.concatenate([plate, other]).astype(np.float32)
+    labels = np.concatenate([np.full(600, 0), np.full(150, 1)]).astype(np.int32)
+    seg = Segmentation(
+        PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
+        np.zeros(len(points), np.float32), np.array([0.1, 0.0, 1.7]),
+    )  # fmt: skip
+    on_plate, fresh = grasp(0.65, 0.0, 0.84, segment=0), grasp(0.62, 0.20, 0.82, segment=1)
+    memory = FailureMemory()
+    context = SelectionContext(BOX, memory, seg)
+    policy = ClearanceAware()
+    memory.record(grasp(0.55, 0.0, 0.84).T_robot_grasp, "missed")
+    assert policy.select([on_plate, fresh], context) is on_plate
+    memory.record(grasp(0.75, 0.0, 0.84).T_robot_grasp, "missed")
+    assert policy.select([on_plate, fresh], context) is fresh
 
 
 def test_unknown_policy_names_are_refused_with_the_choices() -> None:

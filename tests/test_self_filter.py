@@ -41,3 +41,33 @@ def test_bad_spheres_are_refused() -> None:
         self_filter(cloud, SE3.identity(), [[np.nan, 0, 0, 0.1]])
     with pytest.raises(InputError):
         self_filter(cloud, SE3.identity(), [[0, 0, 0, -0.1]])
+
+
+def test_the_pixel_preselection_drops_exactly_the_same_points() -> None:
+    """With the camera's intrinsics the filter tests only points under the spheres' image
+    footprints, and keeps exactly what the full test keeps, also for spheres off the optical
+    axis near the image border, close to the camera, and partly outside the image."""
+    from affordgrasp.io import CameraIntrinsics
+
+    K = CameraIntrinsics(640, 480, 433.0, 433.0, 319.5, 239.5)
+    rng = np.random.default_rng(3)
+    u = rng.uniform(0, 640, 60000)
+    v = rng.uniform(0, 480, 60000)
+    z = rng.uniform(0.3, 2.0, 60000)
+    points = np.column_stack([(u - K.cx) / K.fx * z, (v - K.cy) / K.fy * z, z])
+    pixels = np.column_stack([u, v]).astype(np.int32)
+    cloud = PointCloud(points.astype(np.float32), pixels=pixels)
+    T = SE3.from_rotation_and_translation(
+        np.array([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]]), [0.0, 0.0, 1.5]
+    )
+    spheres_camera = np.array(
+        [[0.0, 0.0, 1.0, 0.1], [0.65, 0.45, 1.0, 0.12], [-0.7, 0.5, 1.2, 0.2],
+         [0.05, 0.0, 0.35, 0.1], [1.2, 0.0, 1.0, 0.3]]
+    )  # fmt: skip
+    spheres = np.column_stack([T.apply(spheres_camera[:, :3]), spheres_camera[:, 3]])
+    full = self_filter(cloud, T, spheres)
+    fast = self_filter(cloud, T, spheres, intrinsics=K)
+    assert len(full) < len(cloud) - 1000
+    assert np.array_equal(full.points, fast.points)
+    assert full.pixels is not None and fast.pixels is not None
+    assert np.array_equal(full.pixels, fast.pixels)

@@ -145,7 +145,8 @@ def test_an_object_outside_the_box_is_reported(empty_cell: Cell) -> None:
     assert cell.object_states()[0].in_box
     # Test set-up only: put the cube down on the table in front of the box.
     adr = cell.model.jnt_qposadr[cell.model.body(body_name(cell.objects[0])).jntadr[0]]
-    cell.data.qpos[adr : adr + 3] = [0.62 - 0.2 - 0.04, 0.0, 0.8]
+    box = cell.source_box
+    cell.data.qpos[adr : adr + 3] = [box.center[0] - box.size[0] / 2 - 0.04, 0.0, 0.8]
     cell.step(1)
     assert not cell.object_states()[0].in_box
 

@@ -123,6 +123,10 @@ class ExecutorConfig:
         empty_closure: A closed hand at or above this closure holds nothing.
         place_height: TCP height above the target box's rim where the object is released.
         via_clearance: Height of the transport's via-point above the higher end point.
+        max_hang: Cap on how far a held object may reach below the hand, m. While the hand is
+            closed the safe heights, the transport's via-point and the release height grow by
+            the object's reach: its seen points' largest distance from the grasp centre (an
+            object held at one end can swing down by its whole length).
         release_time: Time the hand takes to open, and the wait after it.
         joint_tolerance: A move has arrived when every joint is this close to its target, rad.
         path_tolerance: Once the hand has closed (or while recovering), planned paths may
@@ -156,6 +160,7 @@ class ExecutorConfig:
     empty_closure: float = 0.97
     place_height: float = 0.08
     via_clearance: float = 0.05
+    max_hang: float = 0.35
     release_time: float = 0.4
     joint_tolerance: float = 0.02
     path_tolerance: float = 0.01
@@ -393,6 +398,7 @@ class GraspExecutor:
         plan: GraspPlan | None = None
         try:
             self._enter(Phase.PRE_POSE)
+            self._hang = self._held_reach(affordance, obstacles)
             plan = self._plan(affordance, obstacles, target_box)
             self._pre_pose(plan)
             self._enter(Phase.APPROACH)
@@ -473,6 +479,7 @@ class GraspExecutor:
         self._phase = Phase.PRE_POSE
         self._recovering = False
         self._hand_closed = False
+        self._hang = 0.0
         self._t_start = self.robot.time()
         self._phase_deadline = np.inf
         self._q_initial = self.robot.arm_joint_positions(arm)
@@ -677,11 +684,23 @@ class GraspExecutor:
         return None
 
     def _safe_z(self, p: NDArray[np.float64]) -> float:
-        """Lowest TCP height at which the hand moves freely over the point ``p``, m."""
+        """Lowest TCP height at which the hand (and what it holds) moves freely over the
+        point ``p``, m."""
         box = self._box_under(p)
         if box is None:
             return -np.inf
-        return box.top_z + self.config.safe_height
+        return box.top_z + self.config.safe_height + (self._hang if self._hand_closed else 0.0)
+
+    def _held_reach(self, affordance: GraspAffordance, obstacles: SeenObstacles | None) -> float:
+        """How far the object to be grasped reaches from the grasp centre, as the camera saw
+        its segment, m (0 without a segmentation), capped at ``max_hang``."""
+        if obstacles is None or obstacles.labels is None or affordance.segment < 0:
+            return 0.0
+        own = obstacles.points[obstacles.labels == affordance.segment]
+        if not len(own):
+            return 0.0
+        reach = float(np.max(np.linalg.norm(own - affordance.position, axis=1)))
+        return min(reach, self.config.max_hang)
 
     def _ik_path(
         self,
@@ -975,6 +994,7 @@ class GraspExecutor:
             R_robot_tcp=R_now,
             q_seed=q_now,
             q_other=self._q_other(),
+            hang=self._hang,
         )
         if found is None:
             raise _PhaseFailure(
@@ -1011,7 +1031,7 @@ class GraspExecutor:
     def _vmp_transport(self, T_now: SE3, T_place: SE3, q_now: NDArray[np.float64]) -> _Trajectory:
         c = self.config
         p0, p1 = T_now.translation, T_place.translation
-        rims = [b.top_z + c.safe_height for b in self.kinematics.boxes.values()]
+        rims = [b.top_z + c.safe_height + self._hang for b in self.kinematics.boxes.values()]
         z_via = max([p0[2], p1[2], *rims]) + c.via_clearance
         via = np.array([(p0[0] + p1[0]) / 2, (p0[1] + p1[1]) / 2, z_via])
         n = max(20, int(np.ceil(np.linalg.norm(p1 - p0) / 0.01)))

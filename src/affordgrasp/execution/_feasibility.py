@@ -244,10 +244,17 @@ def place_candidates(
     R_robot_tcp: NDArray[np.float64],
     *,
     heights: Sequence[float] = (0.08, 0.05, 0.12),
+    hang: float = 0.0,
 ) -> list[SE3]:
     """TCP poses above ``target_box``'s centre to release an object from, in order of
     preference: for each height over the rim, the held orientation itself, then top-down
-    orientations on a fixed 30° grid of headings, nearest the held heading first."""
+    orientations on a fixed 30° grid of headings, nearest the held heading first.
+
+    An object reaching ``hang`` m below the hand is released high enough to end 3 cm above
+    the box's floor at worst: heights are raised to ``hang`` less the box's depth plus 3 cm.
+    """
+    low = hang - target_box.size[2] + 0.03
+    heights = list(dict.fromkeys(max(h, low) for h in heights))
     yaw_now = _yaw_of(R_robot_tcp)
     grid = np.deg2rad(np.arange(0.0, 360.0, 30.0))
     order = np.argsort(np.abs((grid - yaw_now + np.pi) % (2 * np.pi) - np.pi))
@@ -270,10 +277,12 @@ def find_place_pose(
     R_robot_tcp: NDArray[np.float64],
     q_seed: ArrayLike,
     q_other: ArrayLike | None = None,
+    hang: float = 0.0,
 ) -> tuple[SE3, NDArray[np.float64]] | None:
     """The first reachable, collision-free release pose of :func:`place_candidates` and its
-    joint positions, or None when ``arm`` cannot place into ``target_box``."""
-    for T in place_candidates(target_box, R_robot_tcp):
+    joint positions, or None when ``arm`` cannot place into ``target_box``; ``hang`` is how
+    far the held object reaches below the hand, m."""
+    for T in place_candidates(target_box, R_robot_tcp, hang=hang):
         if kinematics.hand_collisions(arm, T):
             continue
         ik = kinematics.solve_ik(arm, T, q_seed=q_seed, avoid_collisions=True, q_other=q_other)

@@ -447,6 +447,46 @@ class ArmKinematics:
         """The open hand's and last wrist link's collision primitives in the TCP frame."""
         return tuple(self._rigid[_check_arm(arm)])
 
+    def body_spheres(
+        self, q: Mapping[Arm, ArrayLike], *, margin: float = 0.02
+    ) -> NDArray[np.float64]:
+        """(K, 4) spheres (centre, m, robot frame; radius, m) that cover both arms and hands
+        at joint positions ``q`` (arm -> (8,) rad; a missing arm is at home), each collision
+        primitive grown by ``margin``: the robot's self-model for the camera's self filter.
+
+        A box or capsule is covered by spheres along its longest axis, spaced no wider than
+        their cross-section, so the cover overshoots the primitive by little.
+        """
+        if not (np.isfinite(margin) and margin >= 0):
+            raise InputError(f"margin must be >= 0 m, got {margin}")
+        m, d = self._cmodel, self._cdata
+        for arm in ARMS:
+            d.qpos[self._c_qadr[arm]] = _q8(q[arm]) if arm in q else self._home[arm]
+        mujoco.mj_kinematics(m, d)
+        out: list[NDArray[np.float64]] = []
+        for g in np.flatnonzero(self._c_arm_geom["right"] | self._c_arm_geom["left"]):
+            c, R, size = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+            t = int(m.geom_type[g])
+            if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+                out.append(np.array([[*c, size[0] + margin]]))
+                continue
+            if t == mujoco.mjtGeom.mjGEOM_BOX:
+                axis = int(np.argmax(size[:3]))
+                half = float(size[axis])
+                rho = float(np.linalg.norm(np.delete(size[:3], axis)))
+            elif t in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
+                axis, half, rho = 2, float(size[1]), float(size[0])
+            else:  # anything else: its bounding sphere
+                out.append(np.array([[*c, float(m.geom_rbound[g]) + margin]]))
+                continue
+            n = max(1, int(np.ceil(2 * half / max(rho, 1e-3))) + 1)
+            step = 2 * half / (n - 1) if n > 1 else 0.0
+            offsets = np.linspace(-half, half, n) if n > 1 else np.zeros(1)
+            centres = c + np.outer(offsets, R[:, axis])
+            radius = float(np.hypot(rho, step / 2)) + margin
+            out.append(np.column_stack([centres, np.full(n, radius)]))
+        return np.concatenate(out) if out else np.zeros((0, 4))
+
     def park(self, arm: Arm) -> NDArray[np.float64]:
         """(8,) joint positions of the park pose, rad: the arm hanging down beside the body,
         out of the other arm's way between the boxes and out of the head camera's view."""

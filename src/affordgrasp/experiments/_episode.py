@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 from PIL import Image
 
 from affordgrasp.affordances import GraspAffordance
@@ -24,7 +23,6 @@ from affordgrasp.experiments._results import EpisodeResult, GraspRecord
 from affordgrasp.io import SceneSpec
 from affordgrasp.perception import Segmentation, self_filter
 from affordgrasp.pipeline import Pipeline, PipelineConfig
-from affordgrasp.robot import Robot
 from affordgrasp.selection import FailureMemory, SelectionContext, get_policy
 
 Mode = Literal["autonomous"]
@@ -68,20 +66,6 @@ class EpisodeConfig:
 
 # Spheres covering a hand, along its TCP's z axis (out of the palm): (offset m, radius m), from
 # the fingertips' reach in front of the TCP back to the wrist and forearm.
-_HAND_SPHERES = ((0.04, 0.09), (-0.04, 0.09), (-0.12, 0.09), (-0.22, 0.08), (-0.32, 0.08))
-
-
-def hand_spheres(robot: Robot) -> NDArray[np.float64]:
-    """(K, 4) spheres (centre m, radius m, robot frame) over both hands, from the robot's own
-    forward kinematics, for the self filter."""
-    out = []
-    for arm in robot.arms:
-        T = robot.tcp_pose(arm)
-        z = T.rotation()[:, 2]
-        out += [[*(T.translation + off * z), r] for off, r in _HAND_SPHERES]
-    return np.array(out, dtype=np.float64)
-
-
 @dataclass
 class Look:
     """What the robot saw and decided before one execution (for reports and the console)."""
@@ -156,17 +140,27 @@ def run_episode(
             canceled = f"{cfg.max_sim_time_s / 60:.0f} minutes of simulated time"
             break
         # Look: the temporal filter over a burst of frames from where the head is now.
-        # The robot's own hands are filtered out of every frame (self filter).
+        # The robot's own arms and hands are filtered out of every frame (self filter).
         first = robot.capture()
         scene = SceneSpec(first.T_robot_camera, cell.source_box, first.intrinsics)
         pipeline = Pipeline(scene, config=cfg.pipeline, seed=seed * 1000 + len(grasps))
-        spheres = hand_spheres(robot)
-        result = pipeline.process(self_filter(first.cloud_camera, first.T_robot_camera, spheres))
+        # The arms hold still during a look: one cover of the robot's own body serves all
+        # frames (its self-model at the measured joint positions).
+        spheres = kinematics.body_spheres(
+            {arm: robot.arm_joint_positions(arm) for arm in robot.arms}
+        )
+        result = pipeline.process(
+            self_filter(
+                first.cloud_camera, first.T_robot_camera, spheres, intrinsics=first.intrinsics
+            )
+        )
         rgb = first.rgb
         for _ in range(cfg.frames_per_look - 1):
             robot.wait(cfg.frame_interval_s)
             frame = robot.capture()
-            cloud = self_filter(frame.cloud_camera, frame.T_robot_camera, spheres)
+            cloud = self_filter(
+                frame.cloud_camera, frame.T_robot_camera, spheres, intrinsics=frame.intrinsics
+            )
             result = pipeline.process(cloud)
             rgb = frame.rgb
         seg = result.segmentation

@@ -105,23 +105,52 @@ class ClearanceAware:
     Each executable affordance gets a cost from what a top-down grasp would meet: points inside
     the volume the two fingers sweep down to the grasp (other objects or walls in the way),
     points above the grasp centre that belong to other segments (the object lies under something),
-    too little distance to the box walls for the fingers, and nearness to any past failure.
-    Height is only a tie-breaker, so a high but blocked object is not chosen first.
+    too little distance to the box walls for the fingers, nearness to any past failure, and
+    past failures on the same object (the segment seen where a grasp failed): an object that
+    has resisted twice waits until the others have been tried. Height is only a tie-breaker,
+    so a high but blocked object is not chosen first.
 
     Attributes:
         finger_thickness: Finger width across the closing direction and depth along it, m.
         finger_length: How far above the grasp centre the swept finger volume reaches, m.
         failure_radius: Radius around past failures that is avoided, m.
+        object_radius: A failure counts against the segments seen within this distance of it, m.
+        object_failure_cost: Cost of each past failure on the same object after its first
+            (one failure may be the spot's fault, which ``failure_radius`` handles).
+        recent_failures: Affordances within ``failure_radius`` of one of this many latest
+            failures are skipped outright, as the paper's heuristic does: the scene there has
+            not changed, so the same grasp would fail again.
     """
 
     name: str = "clearance"
     finger_thickness: float = 0.025
     finger_length: float = 0.10
     failure_radius: float = 0.05
+    object_radius: float = 0.03
+    object_failure_cost: float = 3.0
+    recent_failures: int = 3
 
-    def cost(self, a: GraspAffordance, context: SelectionContext, tree: cKDTree | None) -> float:
-        """Lower is better; dimensionless."""
-        c = 0.0
+    def failed_segments(self, context: SelectionContext, tree: cKDTree | None) -> list[set[int]]:
+        """For each past failure, the labels of the segments seen near it now."""
+        seg = context.segmentation
+        if seg is None or tree is None:
+            return []
+        out = []
+        for f in context.memory.failures:
+            idx = tree.query_ball_point(f.position, r=self.object_radius)
+            out.append({int(v) for v in seg.labels[np.asarray(idx, dtype=np.intp)]} - {-1})
+        return out
+
+    def cost(
+        self,
+        a: GraspAffordance,
+        context: SelectionContext,
+        tree: cKDTree | None,
+        failed_segments: Sequence[set[int]] = (),
+    ) -> float:
+        """Lower is better; dimensionless. ``failed_segments`` is :meth:`failed_segments`."""
+        on_object = sum(a.segment in s for s in failed_segments)
+        c = self.object_failure_cost * max(0, on_object - 1)
         seg = context.segmentation
         # Walls: the opened fingers need width/2 + thickness of room on both sides.
         opened = a.width / 2 + 0.02 + self.finger_thickness
@@ -164,12 +193,19 @@ class ClearanceAware:
     def select(
         self, affordances: Sequence[GraspAffordance], context: SelectionContext
     ) -> GraspAffordance | None:
-        ok = [a for a in affordances if is_executable(a)]
+        ok = [
+            a
+            for a in affordances
+            if is_executable(a)
+            and context.memory.distance_to_recent(a.position, self.recent_failures)
+            >= self.failure_radius
+        ]
         if not ok:
             return None
         seg = context.segmentation
         tree = cKDTree(seg.cloud.points) if seg is not None and len(seg.cloud) else None
-        return min(ok, key=lambda a: self.cost(a, context, tree))
+        failed = self.failed_segments(context, tree)
+        return min(ok, key=lambda a: self.cost(a, context, tree, failed))
 
 
 register_policy("highest", HighestFirst)

@@ -8,10 +8,14 @@ import numpy as np
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
 
-# The dev scenes' source box: inner volume 0.40 x 0.56 x 0.22 m in front of the robot.
-DEFAULT_SOURCE_BOX = BoxSpec(center=(0.62, 0.0, 0.91), size=(0.40, 0.56, 0.22))
+# The source box: a standard 800 x 600 mm Euro container (inner 0.56 x 0.76 x 0.22 m) in
+# front of the robot, its long side across. ARMAR-6's hand and last wrist link reach ~30 cm
+# behind the grasp centre, level with it in a top-down grasp: in the 600 x 400 container of the
+# dev scenes (inner 0.40 x 0.56 m) only about one grasp in eight near the floor fits without
+# touching a wall or the arm, in this one about half (``bench/bench_reach.py``).
+DEFAULT_SOURCE_BOX = BoxSpec(center=(0.66, 0.0, 0.91), size=(0.56, 0.76, 0.22))
 # The empty target box to the robot's right, on its own table, within reach of the right arm.
-DEFAULT_TARGET_BOX = BoxSpec(center=(0.45, -0.62, 0.87), size=(0.36, 0.40, 0.16))
+DEFAULT_TARGET_BOX = BoxSpec(center=(0.45, -0.72, 0.87), size=(0.36, 0.40, 0.16))
 
 
 @dataclass(frozen=True, kw_only=True)
