@@ -701,3 +701,32 @@ def test_batched_principal_axes_equal_the_single_set_ones():
         np.testing.assert_allclose(batched.mean, single.mean, atol=1e-12)
         np.testing.assert_allclose(batched.axes, single.axes, atol=1e-9)
         np.testing.assert_allclose(batched.variances, single.variances, atol=1e-12)
+
+
+def test_batched_convex_hulls_equal_qhull_on_many_sets_at_once():
+    """The batched hulls enclose every point and have qhull's area, set by set, on random,
+    lattice (repeated and collinear points), one-point and nearly repeated sets."""
+    from scipy.spatial import ConvexHull
+
+    from affordgrasp.affordances._geometry import _convex_hulls
+
+    rng = np.random.default_rng(3)
+    sets = [rng.normal(size=(n, 2)) for n in (3, 10, 200)]
+    sets += [rng.integers(0, 4, size=(n, 2)).astype(float) for n in (5, 30, 80)]
+    sets.append(np.array([[0.5, 0.5]]))
+    sets.append(np.array([[1.0, 1e-35], [1.0, 1.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]]))
+    vertices, counts = _convex_hulls(np.concatenate(sets), np.array([len(s) for s in sets]))
+    offsets = np.cumsum([0] + [len(s) for s in sets])
+    per_set = np.split(vertices, np.cumsum(counts)[:-1])
+    for k, (xy, hull) in enumerate(zip(sets, per_set, strict=True)):
+        hull = hull - offsets[k]
+        assert np.all((hull >= 0) & (hull < len(xy)))
+        if len(hull) < 3:
+            assert len(np.unique(xy, axis=0)) == 1
+            continue
+        h = xy[hull]
+        edge = np.roll(h, -1, axis=0) - h
+        cross = edge[:, 0] * (xy[:, None, 1] - h[:, 1]) - edge[:, 1] * (xy[:, None, 0] - h[:, 0])
+        assert np.all(cross >= -1e-12)  # counterclockwise, every point inside or on it
+        area = 0.5 * float(np.sum(h[:, 0] * np.roll(h[:, 1], -1) - h[:, 1] * np.roll(h[:, 0], -1)))
+        assert area == pytest.approx(ConvexHull(xy).volume, rel=1e-9)

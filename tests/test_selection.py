@@ -98,22 +98,31 @@ def test_clearance_turns_to_another_object_after_two_failures_on_one() -> None:
     """Two failed grasps on a long plate (at spots 10 cm from the candidate, so outside the
     spot radius) make the clearance policy take a lower, fresh object; one failure does not."""
     rng = np.random.default_rng(1)
-    plate = rng.uniform([0.50, -0.02, 0.83], [0.80, 0.02, 0.84], (600, 3))
-    other = rng.normal([0.62, 0.20, 0.82], [0.01, 0.03, 0.002], (150, 3))
+    plate = rng.uniform([0.50, -0.02, 0.84], [0.80, 0.02, 0.85], (600, 3))
+    other = rng.normal([0.62, 0.20, 0.83], [0.01, 0.03, 0.002], (150, 3))
     points = np.concatenate([plate, other]).astype(np.float32)
     labels = np.concatenate([np.full(600, 0), np.full(150, 1)]).astype(np.int32)
     seg = Segmentation(
         PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
         np.zeros(len(points), np.float32), np.array([0.1, 0.0, 1.7]),
     )  # fmt: skip
-    on_plate, fresh = grasp(0.65, 0.0, 0.84, segment=0), grasp(0.62, 0.20, 0.82, segment=1)
+    on_plate, fresh = grasp(0.65, 0.0, 0.85, segment=0), grasp(0.62, 0.20, 0.83, segment=1)
     memory = FailureMemory()
     context = SelectionContext(BOX, memory, seg)
     policy = ClearanceAware()
-    memory.record(grasp(0.55, 0.0, 0.84).T_robot_grasp, "missed")
+    memory.record(grasp(0.55, 0.0, 0.85).T_robot_grasp, "missed")
     assert policy.select([on_plate, fresh], context) is on_plate
-    memory.record(grasp(0.75, 0.0, 0.84).T_robot_grasp, "missed")
+    memory.record(grasp(0.75, 0.0, 0.85).T_robot_grasp, "missed")
     assert policy.select([on_plate, fresh], context) is fresh
+
+
+def test_clearance_skips_grasps_too_flat_for_the_fingers() -> None:
+    """A grasp 1.5 cm above the box floor (a plate lying flat) is not taken by the clearance
+    policy, which takes one 3 cm up instead; the paper's heuristic takes the higher either way."""
+    flat, low_but_ok = grasp(0.6, 0.0, BOX.floor_z + 0.015), grasp(0.7, 0.1, BOX.floor_z + 0.03)
+    assert ClearanceAware().select([flat], SelectionContext(BOX)) is None
+    assert ClearanceAware().select([flat, low_but_ok], SelectionContext(BOX)) is low_but_ok
+    assert HighestFirst().select([flat], SelectionContext(BOX)) is flat
 
 
 def test_unknown_policy_names_are_refused_with_the_choices() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,9 +13,10 @@ from affordgrasp.affordances._types import (
     AffordanceSource,
     GraspAffordance,
     grasp_frame,
-    grasp_frames,
+    grasp_poses,
 )
 from affordgrasp.errors import InputError
+from affordgrasp.geometry import SE3
 
 _DOWN = np.array([0.0, 0.0, -1.0])
 
@@ -278,6 +280,40 @@ class GroupGrasps(list[GraspAffordance | None]):
     fallback: NDArray[np.bool_]
 
 
+@dataclass(frozen=True)
+class SliceGraspArrays:
+    """The grasps of K slices as arrays, from :func:`grasp_arrays_in_groups`.
+
+    Attributes:
+        valid: (K,) the slice gives a grasp.
+        fallback: (K,) the grouped path could not decide the slice (fewer than three points near
+            its middle): :func:`grasp_in_slice` on the whole segment decides it.
+        poses: (K, 7) grasp poses as ``wxyz_xyz`` (quaternion, then position in m, robot
+            frame); zero where not ``valid``.
+        width: (K,) opening width, m.
+        score: (K,) score in [0, 1].
+    """
+
+    valid: NDArray[np.bool_]
+    fallback: NDArray[np.bool_]
+    poses: NDArray[np.float64]
+    width: NDArray[np.float64]
+    score: NDArray[np.float64]
+
+    def affordance(
+        self, k: int, *, segment: int, source: AffordanceSource, id: int = -1
+    ) -> GraspAffordance:
+        """Slice ``k``'s grasp (``valid[k]`` must hold) as an affordance."""
+        return GraspAffordance(
+            SE3._from_valid(self.poses[k]),
+            width=float(self.width[k]),
+            segment=segment,
+            source=source,
+            score=float(self.score[k]),
+            id=id,
+        )
+
+
 def grasps_in_groups(
     sp: NDArray[np.float64],
     sn: NDArray[np.float64],
@@ -307,13 +343,47 @@ def grasps_in_groups(
         n_segment_points: (K,) size of each slice's segment.
         source: Extractor name written into the affordances.
     """
+    found = grasp_arrays_in_groups(
+        sp,
+        sn,
+        ks,
+        t_centers=t_centers,
+        axes_h=axes_h,
+        closings_h=closings_h,
+        floor_z=floor_z,
+        config=config,
+        n_segment_points=n_segment_points,
+    )
+    result = GroupGrasps(
+        found.affordance(k, segment=int(segments[k]), source=source) if ok else None
+        for k, ok in enumerate(found.valid.tolist())
+    )
+    result.fallback = found.fallback
+    return result
+
+
+def grasp_arrays_in_groups(
+    sp: NDArray[np.float64],
+    sn: NDArray[np.float64],
+    ks: NDArray[np.intp],
+    *,
+    t_centers: NDArray[np.float64],
+    axes_h: NDArray[np.float64],
+    closings_h: NDArray[np.float64],
+    floor_z: float | None,
+    config: ExtractorConfig,
+    n_segment_points: NDArray[np.integer],
+) -> SliceGraspArrays:
+    """:func:`grasps_in_groups` as arrays, without building an affordance per slice.
+
+    Args: as for :func:`grasps_in_groups`.
+    """
     K = len(t_centers)
-    result = GroupGrasps([None] * K)
-    result.fallback = np.zeros(K, dtype=bool)
     counts = np.bincount(ks, minlength=K)
     valid = counts >= config.min_slice_points
     if not valid.any():
-        return result
+        empty = np.zeros(K)
+        return SliceGraspArrays(valid, valid.copy(), np.zeros((K, 7)), empty, empty)
     half = config.slice_width / 2
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     nonempty = counts > 0
@@ -330,11 +400,14 @@ def grasps_in_groups(
     near = np.abs(qs - q_mid[ks]) <= thr[ks]
     kn = ks[near]
     near_count = np.bincount(kn, minlength=K)
-    result.fallback = valid & (near_count < 3)
-    valid &= ~result.fallback
+    fallback = valid & (near_count < 3)
+    valid &= ~fallback
     # ~90th percentile of the near points' heights per slice: sort by (slice, z), then index.
     zn = sp[near, 2]
-    zsorted = zn[np.lexsort((zn, kn))]
+    by_z = np.argsort(zn)
+    # A stable sort on 16-bit keys is a radix sort: several times faster than lexsort.
+    kn_key = kn[by_z].astype(np.int16 if K < 2**15 else np.int64)
+    zsorted = zn[by_z[np.argsort(kn_key, kind="stable")]]
     nstarts = np.concatenate([[0], np.cumsum(near_count)[:-1]])
     has_near = near_count > 0
     top_z = np.zeros(K)
@@ -375,18 +448,11 @@ def grasps_in_groups(
     size = np.minimum(1.0, n_segment_points / config.full_score_points)
     score = 0.4 * fit + 0.3 * flat + 0.3 * size
     ks_valid = np.flatnonzero(valid)
+    poses = np.zeros((K, 7))
     if len(ks_valid):
         closing_c = closings_h[ks_valid].copy()
         # canonical_closing for all at once: the sign that makes x (or else y) positive.
         k_axis = np.where(np.abs(closing_c[:, 0]) > 1e-9, 0, 1)
         closing_c[closing_c[np.arange(len(ks_valid)), k_axis] < 0] *= -1
-        frames = grasp_frames(position[ks_valid], approach[ks_valid], closing_c)
-        for T, k in zip(frames, ks_valid, strict=True):
-            result[k] = GraspAffordance(
-                T,
-                width=float(width[k]),
-                segment=int(segments[k]),
-                source=source,
-                score=float(score[k]),
-            )
-    return result
+        poses[ks_valid] = grasp_poses(position[ks_valid], approach[ks_valid], closing_c)
+    return SliceGraspArrays(valid, fallback, poses, width, score)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar, Protocol, TypeVar, runtime_checkable
@@ -12,8 +13,8 @@ from numpy.typing import NDArray
 from affordgrasp.affordances._candidates import (
     check_segment,
     closing_from_principal_axes,
+    grasp_arrays_in_groups,
     grasp_in_slice,
-    grasps_in_groups,
     grasps_in_slices,
     horizontal_unit,
     left_of,
@@ -22,10 +23,10 @@ from affordgrasp.affordances._candidates import (
 from affordgrasp.affordances._config import ExtractorConfig
 from affordgrasp.affordances._geometry import (
     OrientedBox,
+    _oriented_boxes,
+    _principal_axes,
     oriented_bounding_box,
-    oriented_bounding_boxes,
     pca,
-    principal_axes_of_sets,
 )
 from affordgrasp.affordances._types import AffordanceSource, GraspAffordance
 from affordgrasp.errors import InputError
@@ -280,6 +281,137 @@ class PcaExtractor:
         return [] if g is None else [g]
 
 
+@dataclass(frozen=True)
+class _Slices:
+    """The slices one extractor takes of every segment, and the points in each.
+
+    Attributes:
+        segment: (G,) position of each slice's segment in the segment list.
+        k: (G,) index of the slice along its segment (0 for the pca slice).
+        t: (G,) slice position along its axis, m.
+        axis: (G, 3) horizontal unit axis the slice is taken along.
+        closing: (G, 3) horizontal unit closing direction.
+        point: (P,) members: position in the concatenated segment points.
+        slice: (P,) members: slice of each, in [0, G).
+    """
+
+    segment: NDArray[np.intp]
+    k: NDArray[np.intp]
+    t: NDArray[np.float64]
+    axis: NDArray[np.float64]
+    closing: NDArray[np.float64]
+    point: NDArray[np.intp]
+    slice: NDArray[np.intp]
+
+
+def _horizontal_units(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`horizontal_unit` of (S, 3) vectors that are known to be nearly horizontal."""
+    h = np.column_stack([v[:, 0], v[:, 1], np.zeros(len(v))])
+    out: NDArray[np.float64] = h / np.linalg.norm(h, axis=1, keepdims=True)
+    return out
+
+
+def _oobb_slices(
+    xy: NDArray[np.float64],
+    owner: NDArray[np.intp],
+    starts: NDArray[np.intp],
+    axis: NDArray[np.float64],
+    ok: NDArray[np.bool_],
+    config: ExtractorConfig,
+) -> _Slices:
+    """The OOBB extractor's slices of every segment where ``ok``, as in ``OobbExtractor``:
+    centred on the span along ``axis`` (S, 3), ``interval`` apart (``_candidate_centers``).
+
+    Args:
+        xy: (M, 2) horizontal coordinates of all segments' points, segment after segment, m.
+        owner: (M,) segment of each point.
+        starts: (S,) first point of each segment.
+        axis: (S, 3) each segment's horizontal unit axis.
+        ok: (S,) segments that get candidates.
+        config: Interval, margins and slice width.
+    """
+    t = xy[:, 0] * axis[owner, 0] + xy[:, 1] * axis[owner, 1]
+    t_lo, t_hi = np.minimum.reduceat(t, starts), np.maximum.reduceat(t, starts)
+    length = t_hi - t_lo
+    margin = np.minimum(config.end_margin, length / 2)
+    count = 1 + np.floor((length - 2 * margin) / config.interval + 1e-9).astype(np.intp)
+    count[~ok] = 0
+    first = np.cumsum(count) - count  # (S,) first slice of each segment
+    segment = np.repeat(np.arange(len(count)), count)
+    k = np.arange(int(count.sum())) - first[segment]
+    centers = (t_lo + t_hi)[segment] / 2 + (k - (count[segment] - 1) / 2) * config.interval
+    # Each point's nearest centre; with overlapping slices its neighbours' too.
+    has = np.flatnonzero(ok[owner])
+    own = owner[has]
+    nearest = np.rint((t[has] - centers[first[own]]) / config.interval).astype(np.intp)
+    reach = (
+        0
+        if config.interval >= config.slice_width
+        else math.ceil(config.slice_width / config.interval)
+    )
+    points, slices = [], []
+    for shift in range(-reach, reach + 1):
+        kk = nearest + shift
+        if reach == 0:
+            kk = np.clip(kk, 0, count[own] - 1)
+        inside = (kk >= 0) & (kk < count[own])
+        g = first[own] + np.where(inside, kk, 0)
+        inside &= np.abs(t[has] - centers[g]) <= config.slice_width / 2
+        points.append(has[inside])
+        slices.append(g[inside])
+    axis_g = axis[segment]
+    closing_g = np.column_stack([-axis_g[:, 1], axis_g[:, 0], np.zeros(len(segment))])
+    return _Slices(
+        segment, k, centers, axis_g, closing_g, np.concatenate(points), np.concatenate(slices)
+    )
+
+
+def _pca_slices(
+    points: NDArray[np.float64],
+    sizes: NDArray[np.intp],
+    owner: NDArray[np.intp],
+    ok: NDArray[np.bool_],
+    config: ExtractorConfig,
+) -> _Slices:
+    """The PCA extractor's one slice of every segment where ``ok``, as in ``PcaExtractor``:
+    through the centroid, across :func:`closing_from_principal_axes` of its first two
+    principal components.
+
+    Args:
+        points: (M, 3) all segments' points, segment after segment, m.
+        sizes: (S,) number of points of each segment.
+        owner: (M,) segment of each point.
+        ok: (S,) segments that get candidates.
+        config: Slice width.
+    """
+    mean, axes, _ = _principal_axes(points, sizes)
+    first, second = axes[:, :, 0], axes[:, :, 1]
+    n1 = np.linalg.norm(np.column_stack([first[:, :2], np.zeros(len(sizes))]), axis=1)
+    n2 = np.linalg.norm(np.column_stack([second[:, :2], np.zeros(len(sizes))]), axis=1)
+    closing = np.zeros((len(sizes), 3))
+    closing[:, 0] = 1.0  # a vertical first and second component: any direction
+    use2 = (n1 < 0.3) & (n2 > 1e-6)
+    closing[use2, :2] = second[use2, :2] / n2[use2, None]
+    use1 = n1 >= 0.3
+    closing[use1, 0] = -first[use1, 1] / n1[use1]
+    closing[use1, 1] = first[use1, 0] / n1[use1]
+    axis = np.column_stack([closing[:, 1], -closing[:, 0], np.zeros(len(sizes))])  # right_of
+    t_center = np.einsum("sd,sd->s", mean, axis)
+    t = points[:, 0] * axis[owner, 0] + points[:, 1] * axis[owner, 1]
+    member = np.flatnonzero(ok[owner] & (np.abs(t - t_center[owner]) <= config.slice_width / 2))
+    segment = np.flatnonzero(ok)
+    slice_of = np.cumsum(ok) - 1
+    return _Slices(
+        segment,
+        np.zeros(len(segment), dtype=np.intp),
+        t_center[segment],
+        axis[segment],
+        closing[segment],
+        member,
+        slice_of[owner[member]],
+    )
+
+
 def _builtin_batch(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],
@@ -291,145 +423,105 @@ def _builtin_batch(
 ) -> list[GraspAffordance]:
     """The built-in extractors over all segments at once: the same candidates, in the same
     order and with the same random draws as calling each extractor per segment, but with the
-    slices of every segment reduced together (see ``grasps_in_groups``)."""
-    cfg = chosen[0].config
-    half = cfg.slice_width / 2
-    # Per group (one slice of one segment for one extractor): its members and its geometry.
-    member_idx: list[NDArray[np.intp]] = []
-    member_group: list[NDArray[np.intp]] = []
-    g_t: list[float] = []
-    g_axis: list[NDArray[np.float64]] = []
-    g_closing: list[NDArray[np.float64]] = []
-    g_segment: list[int] = []
-    g_npts: list[int] = []
-    g_source: list[str] = []
-    g_order: list[tuple[int, int, int]] = []  # (segment position, extractor position, slice)
-
-    def add_group(idx: NDArray[np.intp], tc: float, axis_h: NDArray[np.float64],
-                  closing_h: NDArray[np.float64], label: int, n: int, source: str,
-                  order: tuple[int, int, int]) -> None:  # fmt: skip
-        member_idx.append(idx)
-        member_group.append(np.full(len(idx), len(g_t), dtype=np.intp))
-        g_t.append(tc)
-        g_axis.append(axis_h)
-        g_closing.append(closing_h)
-        g_segment.append(label)
-        g_npts.append(n)
-        g_source.append(source)
-        g_order.append(order)
-
-    boxes = oriented_bounding_boxes([points[idx] for _, idx in segments])
-    wants_pca = any(isinstance(e, PcaExtractor) for e in chosen)
-    pcas = principal_axes_of_sets([points[idx] for _, idx in segments]) if wants_pca else []
-    for si, (label, idx) in enumerate(segments):
-        p = points[idx]
-        obb = boxes[si]
-        horizontal = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]
-        longest = float(obb.extent[horizontal].max())
-        if _too_small(len(p), longest, cfg):
-            continue
-        for ei, e in enumerate(chosen):
-            if isinstance(e, OobbExtractor):
-                axis = _oobb_axis(obb, cfg, rng)
-                closing = left_of(axis)
-                t = p @ axis
-                centers = _candidate_centers(t, cfg)
-                count = len(centers)
-                if count > 1 and cfg.interval < cfg.slice_width:  # overlapping slices
-                    for k, tc in enumerate(centers):
-                        sel = idx[np.abs(t - tc) <= half]
-                        add_group(sel, float(tc), axis, closing, label, len(p), "oobb", (si, ei, k))
-                    continue
-                k_of = np.zeros(len(p), dtype=np.intp)
-                if count > 1:
-                    k_of = np.clip(np.rint((t - centers[0]) / cfg.interval), 0, count - 1).astype(
-                        np.intp
-                    )
-                inside = np.abs(t - centers[k_of]) <= half
-                sel_idx, sel_k = idx[inside], k_of[inside]
-                order = np.argsort(sel_k, kind="stable")
-                sel_idx, sel_k = sel_idx[order], sel_k[order]
-                bounds = np.searchsorted(sel_k, np.arange(count + 1))
-                for k in range(count):
-                    add_group(sel_idx[bounds[k] : bounds[k + 1]], float(centers[k]), axis,
-                              closing, label, len(p), "oobb", (si, ei, k))  # fmt: skip
-            else:
-                axes = pcas[si]
-                closing = closing_from_principal_axes(axes.axes[:, 0], axes.axes[:, 1])
-                axis = right_of(closing)
-                tc = float(axes.mean @ axis)
-                sel = idx[np.abs(p @ axis - tc) <= half]
-                add_group(sel, tc, axis, closing, label, len(p), "pca", (si, ei, 0))
-    if not g_t:
+    boxes, axes and slices of every segment computed together and all slices reduced in one
+    pass (see ``grasp_arrays_in_groups``); ids are assigned (list index)."""
+    if not segments:
         return []
-    all_idx = np.concatenate(member_idx)
-    all_group = np.concatenate(member_group)
-    found: list[GraspAffordance | None] = [None] * len(g_t)
-    sources: tuple[AffordanceSource, ...] = ("oobb", "pca")
-    for source in sources:
-        groups = np.array([k for k, src in enumerate(g_source) if src == source], dtype=np.intp)
-        if not len(groups):
-            continue
-        local = np.full(len(g_t), -1, dtype=np.intp)
-        local[groups] = np.arange(len(groups))
-        keep = local[all_group] >= 0
-        gi, mi = local[all_group[keep]], all_idx[keep]
-        res = grasps_in_groups(
-            points[mi],
-            normals[mi],
-            gi,
-            t_centers=np.array(g_t)[groups],
-            axes_h=np.array(g_axis)[groups],
-            closings_h=np.array(g_closing)[groups],
-            floor_z=box.floor_z,
-            config=cfg,
-            segments=np.array(g_segment)[groups],
-            n_segment_points=np.array(g_npts)[groups],
-            source=source,
-        )
-        for j, k in enumerate(groups):
-            g = res[j]
-            if g is None and res.fallback[j]:
-                seg_idx = dict(segments)[g_segment[k]]
-                g = grasp_in_slice(
-                    points[seg_idx],
-                    normals[seg_idx],
-                    t_center=g_t[k],
-                    axis=g_axis[k],
-                    closing=g_closing[k],
-                    floor_z=box.floor_z,
-                    config=cfg,
-                    segment=g_segment[k],
-                    source=source,
-                    n_segment_points=g_npts[k],
-                )
-            found[k] = g
-    # Segments too wide for the hand in every OOBB slice get their top ridge instead, as in
-    # OobbExtractor.extract; the ridges go after the segment's other candidates.
-    ridges: dict[int, list[GraspAffordance]] = {}
+    cfg = chosen[0].config
+    labels = [label for label, _ in segments]
+    sizes = np.array([len(idx) for _, idx in segments], dtype=np.intp)
+    member = np.concatenate([idx for _, idx in segments])  # segment after segment
+    owner = np.repeat(np.arange(len(segments)), sizes)
+    starts = (np.cumsum(sizes) - sizes).astype(np.intp)
+    P = points[member]
+    _, R, extent = _oriented_boxes(P, sizes)
+    rows = np.arange(len(segments))
+    # The two horizontal box axes, longer first (the box's axes are sorted by extent).
+    vertical = np.argmax(np.abs(R[:, 2, :]), axis=1)
+    h0, h1 = np.where(vertical == 0, 1, 0), np.where(vertical == 2, 1, 2)
+    e0, e1 = extent[rows, h0], extent[rows, h1]
+    ok = (sizes >= cfg.min_points) & (e0 >= cfg.min_size)  # not _too_small
+    # The random axis choice of _oobb_axis, drawn in the per-segment order.
+    n_oobb = sum(isinstance(e, OobbExtractor) for e in chosen)
+    pick = np.zeros((n_oobb, len(segments)), dtype=bool)
+    for si in np.flatnonzero(ok & (e0 - e1 <= cfg.equal_axes_tolerance * e0)).tolist():
+        for j in range(n_oobb):
+            pick[j, si] = bool(rng.integers(2))
+    per_extractor: list[_Slices] = []
+    j = 0
+    for e in chosen:
+        if isinstance(e, OobbExtractor):
+            axis = _horizontal_units(R[rows, :, np.where(pick[j], h1, h0)])
+            per_extractor.append(_oobb_slices(P[:, :2], owner, starts, axis, ok, cfg))
+            j += 1
+        else:
+            per_extractor.append(_pca_slices(P, sizes, owner, ok, cfg))
+    # All slices in output order: by segment, then extractor, then slice along the segment.
+    seg_of = np.concatenate([s.segment for s in per_extractor])
+    if not len(seg_of):
+        return []
+    ext_of = np.concatenate([np.full(len(s.segment), ei) for ei, s in enumerate(per_extractor)])
+    k_of = np.concatenate([s.k for s in per_extractor])
+    order = np.lexsort((k_of, ext_of, seg_of))
+    rank = np.empty(len(order), dtype=np.intp)
+    rank[order] = np.arange(len(order))
+    offsets = np.cumsum([0] + [len(s.segment) for s in per_extractor])
+    slice_of = np.concatenate([rank[offsets[ei] + s.slice] for ei, s in enumerate(per_extractor)])
+    point_of = np.concatenate([s.point for s in per_extractor])
+    by_slice = np.argsort(slice_of * len(P) + point_of)  # members sorted by slice, then point
+    slice_of, point_of = slice_of[by_slice], member[point_of[by_slice]]
+    seg_of, ext_of = seg_of[order], ext_of[order]
+    t_of = np.concatenate([s.t for s in per_extractor])[order]
+    axis_of = np.concatenate([s.axis for s in per_extractor])[order]
+    closing_of = np.concatenate([s.closing for s in per_extractor])[order]
+    found = grasp_arrays_in_groups(
+        points[point_of],
+        normals[point_of],
+        slice_of,
+        t_centers=t_of,
+        axes_h=axis_of,
+        closings_h=closing_of,
+        floor_z=box.floor_z,
+        config=cfg,
+        n_segment_points=sizes[seg_of],
+    )
+    sources: list[AffordanceSource] = [
+        "oobb" if isinstance(e, OobbExtractor) else "pca" for e in chosen
+    ]
     oobb_pos = next((ei for ei, e in enumerate(chosen) if isinstance(e, OobbExtractor)), None)
-    if oobb_pos is not None:
-        got: dict[int, bool] = {}
-        for k, (si, ei, _) in enumerate(g_order):
-            if ei == oobb_pos:
-                got[si] = got.get(si, False) or found[k] is not None
-        for si, ok in got.items():
-            if not ok:
-                label, idx = segments[si]
-                ridges[si] = ridge_grasps(
-                    points[idx], normals[idx], label, floor_z=box.floor_z, config=cfg
-                )
-    ranked = sorted(range(len(g_t)), key=lambda k: g_order[k])
     out: list[GraspAffordance] = []
-    for pos, k in enumerate(ranked):
-        g = found[k]
-        if g is not None:
-            out.append(g)
-        si, ei, _ = g_order[k]
-        if ei == oobb_pos and si in ridges:
-            last_of_extractor = pos + 1 == len(ranked) or g_order[ranked[pos + 1]][:2] != (si, ei)
-            if last_of_extractor:
-                out.extend(ridges.pop(si))
+    seg_l, ext_l = seg_of.tolist(), ext_of.tolist()
+    valid_l, fallback_l = found.valid.tolist(), found.fallback.tolist()
+    run_start = 0  # len(out) when the current (segment, extractor) run began
+    for g, (si, ei) in enumerate(zip(seg_l, ext_l, strict=True)):
+        label, source = labels[si], sources[ei]
+        if g == 0 or (seg_l[g - 1], ext_l[g - 1]) != (si, ei):
+            run_start = len(out)
+        if valid_l[g]:
+            out.append(found.affordance(g, segment=label, source=source, id=len(out)))
+        elif fallback_l[g]:
+            idx = segments[si][1]
+            a = grasp_in_slice(
+                points[idx],
+                normals[idx],
+                t_center=float(t_of[g]),
+                axis=axis_of[g],
+                closing=closing_of[g],
+                floor_z=box.floor_z,
+                config=cfg,
+                segment=label,
+                source=source,
+                n_segment_points=len(idx),
+            )
+            if a is not None:
+                out.append(a.with_(id=len(out)))
+        run_ends = g + 1 == len(seg_l) or (seg_l[g + 1], ext_l[g + 1]) != (si, ei)
+        if ei == oobb_pos and run_ends and len(out) == run_start:
+            # Too wide for the hand in every OOBB slice: its top ridge instead, as in
+            # OobbExtractor.extract, after the segment's (missing) OOBB candidates.
+            idx = segments[si][1]
+            ridge = ridge_grasps(points[idx], normals[idx], label, floor_z=box.floor_z, config=cfg)
+            out.extend(a.with_(id=len(out) + i) for i, a in enumerate(ridge))
     return out
 
 
@@ -470,13 +562,12 @@ def extract_affordances(
         for label, idx in enumerate(segmentation.segment_indices())
         if len(idx) >= cfg.min_points
     ]
-    out: list[GraspAffordance] = []
     builtin = all(type(e) in (OobbExtractor, PcaExtractor) for e in chosen)
     if builtin and len({e.config for e in chosen}) == 1:  # type: ignore[attr-defined]
-        out = _builtin_batch(points, normals, segments, chosen, box=box, rng=rng)  # type: ignore[arg-type]
-    else:
-        for label, idx in segments:
-            p_seg, n_seg = points[idx], normals[idx]
-            for e in chosen:
-                out.extend(e.extract(p_seg, n_seg, label, box=box, rng=rng))
+        return _builtin_batch(points, normals, segments, chosen, box=box, rng=rng)  # type: ignore[arg-type]
+    out: list[GraspAffordance] = []
+    for label, idx in segments:
+        p_seg, n_seg = points[idx], normals[idx]
+        for e in chosen:
+            out.extend(e.extract(p_seg, n_seg, label, box=box, rng=rng))
     return [g.with_(id=i) for i, g in enumerate(out)]

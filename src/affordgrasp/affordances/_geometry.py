@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import ConvexHull, QhullError
 
 from affordgrasp.errors import InputError
 
@@ -77,14 +76,30 @@ def _as_points(points: ArrayLike, what: str) -> NDArray[np.float64]:
     return p
 
 
-def _canonical_sign(axes: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Columns 0, 1 with their largest component positive, column 2 = column 0 × column 1."""
+def _canonical_signs(axes: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Axes (S, 3, 3) with columns 0, 1 turned so their largest component is positive and
+    column 2 = column 0 × column 1 (right-handed), for S rotations at once."""
     out = axes.copy()
+    rows = np.arange(len(out))
     for i in range(2):
-        if out[np.argmax(np.abs(out[:, i])), i] < 0:
-            out[:, i] = -out[:, i]
-    a, b = out[:, 0], out[:, 1]
-    out[:, 2] = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+        col = out[:, :, i]
+        flip = col[rows, np.argmax(np.abs(col), axis=1)] < 0
+        out[flip, :, i] *= -1.0
+    a, b = out[:, :, 0], out[:, :, 1]
+    out[:, :, 2] = np.stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ],
+        axis=1,
+    )
+    return out
+
+
+def _canonical_sign(axes: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_canonical_signs` of one (3, 3) rotation."""
+    out: NDArray[np.float64] = _canonical_signs(axes[None])[0]
     return out
 
 
@@ -111,21 +126,33 @@ def principal_axes_of_sets(point_sets: Sequence[NDArray[np.float64]]) -> list[Pr
     eigen-decomposition instead of one per set."""
     if not point_sets:
         return []
-    sizes = np.array([len(p) for p in point_sets])
-    P = np.concatenate(point_sets)
+    sizes = np.array([len(p) for p in point_sets], dtype=np.intp)
+    means, axes, variances = _principal_axes(np.concatenate(point_sets), sizes)
+    return [PrincipalAxes(means[k], axes[k], variances[k]) for k in range(len(sizes))]
+
+
+def _principal_axes(
+    points: NDArray[np.float64], sizes: NDArray[np.intp]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`pca` of many sets as arrays.
+
+    Args:
+        points: (N, 3) points of all sets, one set after the other, m.
+        sizes: (S,) number of points of each set, each >= 1.
+
+    Returns:
+        ``(means, axes, variances)``: (S, 3) centroids, m; (S, 3, 3) principal directions as
+        columns, by descending variance, signs as :func:`pca`; (S, 3) variances, m².
+    """
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    means = np.add.reduceat(P, starts, axis=0) / sizes[:, None]
-    d = P - np.repeat(means, sizes, axis=0)
-    outer = (d[:, :, None] * d[:, None, :]).reshape(len(P), 9)
+    means = np.add.reduceat(points, starts, axis=0) / sizes[:, None]
+    d = points - np.repeat(means, sizes, axis=0)
+    outer = (d[:, :, None] * d[:, None, :]).reshape(len(points), 9)
     cov = (np.add.reduceat(outer, starts, axis=0) / sizes[:, None]).reshape(-1, 3, 3)
     w, v = np.linalg.eigh(cov)
     order = np.argsort(w, axis=1)[:, ::-1]
-    axes = np.take_along_axis(v, order[:, None, :], axis=2)
-    w = np.take_along_axis(w, order, axis=1)
-    return [
-        PrincipalAxes(means[k], _canonical_sign(axes[k]), np.clip(w[k], 0.0, None))
-        for k in range(len(point_sets))
-    ]
+    axes = _canonical_signs(np.take_along_axis(v, order[:, None, :], axis=2))
+    return means, axes, np.clip(np.take_along_axis(w, order, axis=1), 0.0, None)
 
 
 def _sorted_box(
@@ -135,33 +162,203 @@ def _sorted_box(
     return OrientedBox(center, _canonical_sign(axes[:, order]), extent[order])
 
 
-def _min_area_rectangle(xy: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit direction (2,) of one side of the minimum-area rectangle around points (N, 2).
+# Directions 45° apart, counterclockwise: the polygon of a set's extreme points along them
+# encloses most of its points, none of which can be a hull vertex. Their lengths do not matter.
+_FAN = np.array(
+    [[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]], dtype=np.float64
+)
+
+
+def _hull_candidates(
+    xy: NDArray[np.float64], starts: NDArray[np.intp], sizes: NDArray[np.intp]
+) -> NDArray[np.intp]:
+    """Indices of the points that may be convex hull vertices of their set (Akl-Toussaint).
+
+    A point strictly inside the polygon of its set's extreme points along ``_FAN`` is no
+    vertex; on a segment's footprint that is most points.
+
+    Args:
+        xy: (N, 2) points of all sets, one set after the other, m.
+        starts: (S,) index of each set's first point.
+        sizes: (S,) number of points of each set, each >= 1.
+    """
+    proj = xy @ _FAN.T  # (N, F)
+    is_max = proj == np.repeat(np.maximum.reduceat(proj, starts, axis=0), sizes, axis=0)
+    extreme = np.maximum.reduceat(np.where(is_max, np.arange(len(xy))[:, None], -1), starts, axis=0)
+    corner = xy[extreme]  # (S, F, 2), counterclockwise
+    edge = np.roll(corner, -1, axis=1) - corner
+    inward_x, inward_y = -edge[..., 1], edge[..., 0]  # (S, F)
+    offset = inward_x * corner[..., 0] + inward_y * corner[..., 1]
+    offset[(edge == 0).all(axis=-1)] = -np.inf  # a repeated corner bounds nothing
+    inside: NDArray[np.bool_] = np.all(
+        xy[:, :1] * np.repeat(inward_x, sizes, axis=0)
+        + xy[:, 1:] * np.repeat(inward_y, sizes, axis=0)
+        > np.repeat(offset, sizes, axis=0),
+        axis=1,
+    )
+    inside[extreme.ravel()] = False  # the corners themselves stay, whatever the rounding
+    return np.flatnonzero(~inside)
+
+
+def _convex_hulls(
+    xy: NDArray[np.float64], sizes: NDArray[np.intp]
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Convex hull vertices of many 2D point sets at once.
+
+    Andrew's monotone chain, with its sequential stack scan replaced by rounds that drop, in
+    every chain at once, each point that does not turn the right way between its current
+    neighbours (which stay): such a point lies on or inside a chord between two points of its
+    set, so it is no vertex, and once no point drops every chain is convex, i.e. the hull.
+    Points that :func:`_hull_candidates` rules out never enter the chains, which leaves a few
+    rounds.
+
+    Args:
+        xy: (N, 2) points of all sets, one set after the other, m.
+        sizes: (S,) number of points of each set, each >= 1.
+
+    Returns:
+        ``(vertices, counts)``: indices into ``xy`` of every set's hull vertices,
+        counterclockwise from its lowest-x point, set after set; and (S,) their number per set
+        (1 for a set of coincident points, 2 for collinear points). Collinear and repeated
+        points are no vertices.
+    """
+    n_sets = len(sizes)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
+    owner = np.repeat(np.arange(n_sets), sizes)
+    cand = _hull_candidates(xy, starts, sizes)
+    chain = cand[np.lexsort((xy[cand, 1], xy[cand, 0], owner[cand]))]
+    # Repeated points are no vertices; dropping them here saves rounds.
+    p, o = xy[chain], owner[chain]
+    chain = chain[np.r_[True, (o[1:] != o[:-1]) | (p[1:] != p[:-1]).any(axis=1)]]
+    # Every set's lower chain (keeps left turns), then every set's upper chain (right turns).
+    idx = np.concatenate([chain, chain])
+    which = np.concatenate([owner[chain], owner[chain] + n_sets])
+    turn = np.repeat([1.0, -1.0], len(chain))
+    # A chain's end points are vertices, so its inner points' neighbours never leave it.
+    fixed = np.r_[True, which[1:] != which[:-1]] | np.r_[which[1:] != which[:-1], True]
+    while True:
+        p = xy[idx]
+        a, b, c = p[:-2], p[1:-1], p[2:]
+        cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (
+            c[:, 0] - a[:, 0]
+        )
+        bad = np.zeros(len(idx), dtype=bool)
+        bad[1:-1] = turn[1:-1] * cross <= 0
+        bad &= ~fixed
+        if not bad.any():
+            break
+        # Of neighbouring bad points only every other one goes, so that every dropped point
+        # was judged against two that stay: with rounding, two neighbours that each look on
+        # the chord of their neighbours may together be a vertex (nearly repeated points).
+        pos = np.arange(len(idx))
+        run = pos - np.maximum.accumulate(np.where(bad, 0, pos))  # 1, 2, ... along a bad run
+        keep = ~bad | (run % 2 == 0)
+        idx, which, turn, fixed = idx[keep], which[keep], turn[keep], fixed[keep]
+    # Lower chain forwards, then the upper one backwards without the two shared end points.
+    new = np.r_[True, which[1:] != which[:-1]]
+    end = np.r_[which[1:] != which[:-1], True]
+    upper = which >= n_sets
+    stay = ~(upper & (new | end))
+    pos = np.arange(len(idx))
+    n = len(idx)
+    key = (which % n_sets) * (2 * n) + np.where(upper, 2 * n - 1 - pos, pos)
+    vertices = idx[stay][np.argsort(key[stay])]
+    counts = np.bincount(owner[vertices], minlength=n_sets).astype(np.intp)
+    return vertices, counts
+
+
+def _line_direction(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit direction (2,) of points (N, 2) that span no area: their principal axis."""
+    d = xy - xy.mean(axis=0)
+    if not np.any(d):
+        return np.array([1.0, 0.0])
+    u: NDArray[np.float64] = np.linalg.svd(d, full_matrices=False)[2][0]
+    return u / np.linalg.norm(u)
+
+
+def _min_area_directions(xy: NDArray[np.float64], sizes: NDArray[np.intp]) -> NDArray[np.float64]:
+    """(S, 2) unit direction of one side of the minimum-area rectangle around each 2D set.
 
     Rotating calipers: one side of the minimum-area rectangle lies on an edge of the convex
-    hull, so only the hull's edge directions need to be tried.
+    hull, so only the hull's edge directions need to be tried; all hulls' edge directions are
+    tried against all their vertices in one batch. Among (numerically) equal areas the
+    direction with the smallest angle in [0, pi/2) wins, so the answer does not depend on where
+    the hull starts. Sets that span no area take their principal axis.
+
+    Args:
+        xy: (N, 2) points of all sets, one set after the other, m.
+        sizes: (S,) number of points of each set, each >= 1.
     """
-    try:
-        hull = xy[ConvexHull(xy).vertices]
-    except (QhullError, ValueError):
-        # Fewer than three points or all on one line: the rectangle is the segment itself.
-        d = xy - xy.mean(axis=0)
-        _, _, vt = np.linalg.svd(d, full_matrices=False)
-        u = vt[0] if np.linalg.norm(d) > 0 else np.array([1.0, 0.0])
-        return u / np.linalg.norm(u)
-    edges = np.concatenate([hull[1:], hull[:1]]) - hull
-    lengths = np.linalg.norm(edges, axis=1)
-    dirs = edges[lengths > 0] / lengths[lengths > 0, None]
-    normals = np.stack([-dirs[:, 1], dirs[:, 0]], axis=1)
-    proj_u = hull @ dirs.T  # (hull vertices, candidate directions)
-    proj_v = hull @ normals.T
-    area = (proj_u.max(axis=0) - proj_u.min(axis=0)) * (proj_v.max(axis=0) - proj_v.min(axis=0))
-    # Among (numerically) equal areas take the direction with the smallest angle in [0, pi/2),
-    # so the answer does not depend on where qhull starts the hull.
-    best = np.flatnonzero(area <= area.min() * (1 + 1e-9) + 1e-18)
-    angles = np.mod(np.arctan2(dirs[best, 1], dirs[best, 0]), np.pi / 2)
-    k = best[np.argmin(angles)]
-    return dirs[k]
+    vertices, counts = _convex_hulls(xy, sizes)
+    out = np.empty((len(sizes), 2))
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    flat = counts < 3
+    for k in np.flatnonzero(flat):
+        out[k] = _line_direction(xy[starts[k] : starts[k] + sizes[k]])
+    if flat.all():
+        return out
+    hsizes = counts[~flat]
+    H = xy[vertices[np.repeat(~flat, counts)]]
+    hstarts = np.concatenate([[0], np.cumsum(hsizes)[:-1]])
+    group = np.repeat(np.arange(len(hsizes)), hsizes)
+    nxt = np.arange(len(H)) + 1
+    nxt[hstarts + hsizes - 1] = hstarts  # wrap each hull's last vertex to its first
+    edges = H[nxt] - H
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    ok = lengths > 0
+    dirs = edges / np.where(ok, lengths, 1.0)[:, None]
+    # All (direction, vertex) pairs within each hull, direction-major: blocks of len(hull).
+    per_dir = hsizes[group]
+    d_idx = np.repeat(np.arange(len(H)), per_dir)
+    block_start = np.concatenate([[0], np.cumsum(per_dir)[:-1]])
+    v_idx = hstarts[group][d_idx] + (np.arange(len(d_idx)) - np.repeat(block_start, per_dir))
+    pu = np.einsum("ij,ij->i", H[v_idx], dirs[d_idx])
+    nrm = np.stack([-dirs[:, 1], dirs[:, 0]], axis=1)
+    pv = np.einsum("ij,ij->i", H[v_idx], nrm[d_idx])
+    area = (np.maximum.reduceat(pu, block_start) - np.minimum.reduceat(pu, block_start)) * (
+        np.maximum.reduceat(pv, block_start) - np.minimum.reduceat(pv, block_start)
+    )
+    area = np.where(ok, area, np.inf)
+    gmin = np.minimum.reduceat(area, hstarts)
+    tie = area <= gmin[group] * (1 + 1e-9) + 1e-18
+    angle = np.where(tie, np.mod(np.arctan2(dirs[:, 1], dirs[:, 0]), np.pi / 2), np.inf)
+    order = np.lexsort((np.arange(len(H)), angle, group))
+    out[~flat] = dirs[order[np.searchsorted(group[order], np.arange(len(hsizes)))]]
+    return out
+
+
+def _oriented_boxes(
+    points: NDArray[np.float64], sizes: NDArray[np.intp]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`oriented_bounding_box` of many sets as arrays.
+
+    Args:
+        points: (N, 3) points of all sets, one set after the other, m, z up.
+        sizes: (S,) number of points of each set, each >= 1.
+
+    Returns:
+        ``(center, R, extent)``: (S, 3) centres, m; (S, 3, 3) axes as columns, sorted by
+        extent descending, with the signs of :func:`_canonical_sign`; (S, 3) full extents, m.
+    """
+    U = _min_area_directions(points[:, :2], sizes)
+    V = np.stack([-U[:, 1], U[:, 0]], axis=1)
+    owner = np.repeat(np.arange(len(sizes)), sizes)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    x, y = points[:, 0], points[:, 1]
+    Uo, Vo = U[owner], V[owner]
+    local = np.stack(
+        [x * Uo[:, 0] + y * Uo[:, 1], x * Vo[:, 0] + y * Vo[:, 1], points[:, 2]], axis=1
+    )
+    lo = np.minimum.reduceat(local, starts, axis=0)
+    hi = np.maximum.reduceat(local, starts, axis=0)
+    mid = (lo + hi) / 2
+    axes = np.zeros((len(sizes), 3, 3))
+    axes[:, :2, 0], axes[:, :2, 1], axes[:, 2, 2] = U, V, 1.0
+    center = np.column_stack([mid[:, :1] * U + mid[:, 1:2] * V, mid[:, 2]])
+    extent = hi - lo
+    order = np.argsort(-extent, axis=1, kind="stable")
+    R = _canonical_signs(np.take_along_axis(axes, order[:, None, :], axis=2))
+    return center, R, np.take_along_axis(extent, order, axis=1)
 
 
 def oriented_bounding_box(points: ArrayLike) -> OrientedBox:
@@ -181,16 +378,8 @@ def oriented_bounding_box(points: ArrayLike) -> OrientedBox:
         A box with two horizontal axes and the vertical axis, sorted by extent descending.
     """
     p = _as_points(points, "oriented_bounding_box")
-    xy = p[:, :2]
-    u = _min_area_rectangle(xy)
-    v = np.array([-u[1], u[0]])
-    pu, pv = xy @ u, xy @ v
-    lo = np.array([pu.min(), pv.min(), p[:, 2].min()])
-    hi = np.array([pu.max(), pv.max(), p[:, 2].max()])
-    mid = (lo + hi) / 2
-    axes = np.array([[u[0], v[0], 0.0], [u[1], v[1], 0.0], [0.0, 0.0, 1.0]])
-    center = np.array([*(mid[0] * u + mid[1] * v), mid[2]])
-    return _sorted_box(center, axes, hi - lo)
+    center, R, extent = _oriented_boxes(p, np.array([len(p)], dtype=np.intp))
+    return OrientedBox(center[0], R[0], extent[0])
 
 
 def oriented_bounding_box_pca(points: ArrayLike) -> OrientedBox:
@@ -212,74 +401,19 @@ def oriented_bounding_box_pca(points: ArrayLike) -> OrientedBox:
 def oriented_bounding_boxes(point_sets: Sequence[NDArray[np.float64]]) -> list[OrientedBox]:
     """:func:`oriented_bounding_box` of many point sets at once: the same boxes.
 
-    Each set still needs its own convex hull, but the rotating calipers of all hulls (every
-    hull edge direction against every vertex of its hull) are evaluated in one batch of array
-    operations: this runs for every segment of every frame.
+    The convex hulls, rotating calipers and extents of all sets are computed together in one
+    batch of array operations (no loop over the sets): this runs for every segment of every
+    frame.
 
     Args:
         point_sets: Arrays of shape (N_k, 3), N_k >= 1, m, z up.
     """
-    out: list[OrientedBox | None] = [None] * len(point_sets)
-    hulls: list[NDArray[np.float64]] = []
-    owners: list[int] = []
-    for k, p in enumerate(point_sets):
-        xy = p[:, :2]
-        try:
-            hv = xy[ConvexHull(xy).vertices]
-        except (QhullError, ValueError):
-            out[k] = oriented_bounding_box(p)  # degenerate sets: the single-set path decides
-            continue
-        hulls.append(hv)
-        owners.append(k)
-    if hulls:
-        sizes = np.array([len(h) for h in hulls])
-        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-        H = np.concatenate(hulls)
-        group = np.repeat(np.arange(len(hulls)), sizes)
-        nxt = np.arange(len(H)) + 1
-        nxt[starts + sizes - 1] = starts  # wrap each hull's last vertex to its first
-        edges = H[nxt] - H
-        lengths = np.hypot(edges[:, 0], edges[:, 1])
-        ok = lengths > 0
-        dirs = edges / np.where(ok, lengths, 1.0)[:, None]
-        # All (direction, vertex) pairs within each hull, direction-major: blocks of len(hull).
-        per_dir = sizes[group]
-        d_idx = np.repeat(np.arange(len(H)), per_dir)
-        block_start = np.concatenate([[0], np.cumsum(per_dir)[:-1]])
-        v_idx = starts[group][d_idx] + (np.arange(len(d_idx)) - np.repeat(block_start, per_dir))
-        pu = np.einsum("ij,ij->i", H[v_idx], dirs[d_idx])
-        nrm = np.stack([-dirs[:, 1], dirs[:, 0]], axis=1)
-        pv = np.einsum("ij,ij->i", H[v_idx], nrm[d_idx])
-        area = (np.maximum.reduceat(pu, block_start) - np.minimum.reduceat(pu, block_start)) * (
-            np.maximum.reduceat(pv, block_start) - np.minimum.reduceat(pv, block_start)
-        )
-        area = np.where(ok, area, np.inf)
-        gmin = np.minimum.reduceat(area, starts)
-        tie = area <= gmin[group] * (1 + 1e-9) + 1e-18
-        angle = np.where(tie, np.mod(np.arctan2(dirs[:, 1], dirs[:, 0]), np.pi / 2), np.inf)
-        order = np.lexsort((np.arange(len(H)), angle, group))
-        first = order[np.searchsorted(group[order], np.arange(len(hulls)))]
-        # Every set's extent along its chosen u, v and z, in one pass over all points.
-        U = dirs[first]
-        V = np.stack([-U[:, 1], U[:, 0]], axis=1)
-        P = np.concatenate([point_sets[k] for k in owners])
-        n_pts = np.array([len(point_sets[k]) for k in owners])
-        p_starts = np.concatenate([[0], np.cumsum(n_pts)[:-1]])
-        owner_of = np.repeat(np.arange(len(owners)), n_pts)
-        local = np.stack(
-            [
-                P[:, 0] * U[owner_of, 0] + P[:, 1] * U[owner_of, 1],
-                P[:, 0] * V[owner_of, 0] + P[:, 1] * V[owner_of, 1],
-                P[:, 2],
-            ],
-            axis=1,
-        )
-        lo = np.minimum.reduceat(local, p_starts, axis=0)
-        hi = np.maximum.reduceat(local, p_starts, axis=0)
-        mid = (lo + hi) / 2
-        for j, k in enumerate(owners):
-            u, v = U[j], V[j]
-            axes = np.array([[u[0], v[0], 0.0], [u[1], v[1], 0.0], [0.0, 0.0, 1.0]])
-            center = np.array([*(mid[j, 0] * u + mid[j, 1] * v), mid[j, 2]])
-            out[k] = _sorted_box(center, axes, hi[j] - lo[j])
-    return [b for b in out if b is not None]
+    if not point_sets:
+        return []
+    sizes = np.array([len(p) for p in point_sets], dtype=np.intp)
+    if sizes.min() == 0:
+        raise InputError("oriented_bounding_boxes needs at least one point in every set")
+    center, R, extent = _oriented_boxes(
+        np.concatenate([np.asarray(p, dtype=np.float64) for p in point_sets]), sizes
+    )
+    return [OrientedBox(center[k], R[k], extent[k]) for k in range(len(sizes))]

@@ -6,6 +6,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -105,6 +106,14 @@ def _frame(candidates: Sequence[GraspAffordance]) -> _Frame:
     return _Frame(tuple(candidates), v[:, 4:].copy(), closing, scores, widths)
 
 
+def _stable_order(keys: NDArray[np.integer], bound: int) -> NDArray[np.intp]:
+    """``np.argsort(keys, kind="stable")`` for integer keys in [0, ``bound``): on 16-bit keys
+    numpy sorts by radix, several times faster than its merge sort."""
+    small = keys.astype(np.int16) if bound <= 2**15 else keys
+    out: NDArray[np.intp] = np.argsort(small, kind="stable")
+    return out
+
+
 class TemporalFilter:
     """Keeps the candidates of the last ``window`` frames and returns stable representatives.
 
@@ -181,27 +190,31 @@ class TemporalFilter:
         dots = np.abs(np.einsum("ij,ij->i", closings[a], closings[b]))
         close = dots >= math.cos(math.radians(cfg.angle_tolerance_deg))
         a, b, dots = a[close], b[close], dots[close]
-        gap = np.linalg.norm(positions[a] - positions[b], axis=1)
+        d = positions[a] - positions[b]
+        gap = np.sqrt(np.einsum("ij,ij->i", d, d))
         dist = gap + angle_scale * np.arccos(np.minimum(dots, 1.0))
 
-        # Each candidate's nearest neighbour in every other frame, grouped by candidate: one
-        # sort on (candidate, frame of the neighbour) with the distance as the fraction.
+        # Each candidate's nearest neighbour in every other frame (the first of equally near
+        # ones), grouped by candidate: pairs sorted by (candidate, frame of the neighbour).
         cross = frame_of[a] != frame_of[b]
         ci = np.concatenate([a[cross], b[cross]])
         cj = np.concatenate([b[cross], a[cross]])
         cd = np.tile(dist[cross], 2)
-        key = (ci * len(frames) + frame_of[cj]).astype(np.float64)
-        order = np.argsort(key + cd / (2 * float(cd.max(initial=0.0)) + 1.0), kind="stable")
-        ci, cj, key = ci[order], cj[order], key[order]
-        first = np.ones(len(ci), dtype=bool)
-        first[1:] = key[1:] != key[:-1]
-        bj = cj[first]
-        best_ptr = np.searchsorted(ci[first], np.arange(m + 1))
+        group = ci * len(frames) + frame_of[cj]
+        order = _stable_order(group, m * len(frames))
+        group, cd = group[order], cd[order]
+        start = np.flatnonzero(np.r_[True, group[1:] != group[:-1]]) if len(group) else group
+        if len(start):
+            nearest = np.minimum.reduceat(cd, start)
+            at_min = np.flatnonzero(cd == np.repeat(nearest, np.diff(np.r_[start, len(cd)])))
+            order = order[at_min[np.r_[True, group[at_min][1:] != group[at_min][:-1]]]]
+        bj = cj[order] if len(start) else cj[:0]
+        best_ptr = np.searchsorted(ci[order] if len(start) else ci[:0], np.arange(m + 1))
         degree = np.diff(best_ptr)  # number of other frames with a neighbour
         dup = gap <= cfg.duplicate_radius
         di = np.concatenate([a[dup], b[dup]])
         dj = np.concatenate([b[dup], a[dup]])
-        dup_order = np.argsort(di, kind="stable")
+        dup_order = _stable_order(di, m)
         dj = dj[dup_order]
         dup_ptr = np.searchsorted(di[dup_order], np.arange(m + 1))
 
@@ -240,15 +253,16 @@ class TemporalFilter:
     ) -> list[TemporalCluster]:
         # Clusters padded to (C, W): at most one member per frame, so W <= window.
         sizes = np.array([len(k) for k in kept])
-        flat = np.fromiter((x for k in kept for x in k), dtype=np.intp, count=int(sizes.sum()))
+        flat = np.fromiter(chain.from_iterable(kept), dtype=np.intp, count=int(sizes.sum()))
         slot = np.arange(len(flat)) - np.repeat(np.cumsum(sizes) - sizes, sizes)
         index = np.zeros((len(kept), int(sizes.max())), dtype=np.intp)
         valid = np.zeros(index.shape, dtype=bool)
         index[np.repeat(np.arange(len(kept)), sizes), slot] = flat
         valid[np.repeat(np.arange(len(kept)), sizes), slot] = True
         p, c = positions[index], closings[index]
-        gap = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
-        dots = np.abs(np.einsum("cak,cbk->cab", c, c))
+        d = p[:, :, None] - p[:, None]
+        gap = np.sqrt(np.einsum("cabk,cabk->cab", d, d))
+        dots = np.abs(c @ c.transpose(0, 2, 1))
         cost = gap + angle_scale * np.arccos(np.clip(dots, 0.0, 1.0))
         cost = np.where(valid[:, None, :], cost, 0.0).sum(axis=2)
         medoid = index[np.arange(len(kept)), np.argmin(np.where(valid, cost, np.inf), axis=1)]
@@ -261,17 +275,19 @@ class TemporalFilter:
         top = positions[medoid]
         order = np.lexsort((top[:, 1], top[:, 0], -top[:, 2]))  # highest first
         out = []
+        medoids, widths_l = medoid.tolist(), median_width.tolist()
+        scores_l, sizes_l = mean_score.tolist(), sizes.tolist()
         for rank, k in enumerate(order.tolist()):
-            g = every[medoid[k]]
+            g = every[medoids[k]]
             rep = GraspAffordance(
                 g.T_robot_grasp,
-                width=float(median_width[k]),
+                width=widths_l[k],
                 segment=g.segment,
                 source="filtered",
-                score=float(mean_score[k]),
-                support=int(sizes[k]),
+                score=scores_l[k],
+                support=sizes_l[k],
                 id=rank,
                 labels=g.labels,
             )
-            out.append(TemporalCluster(rep, tuple(every[x] for x in kept[k])))
+            out.append(TemporalCluster(rep, tuple(map(every.__getitem__, kept[k]))))
         return out

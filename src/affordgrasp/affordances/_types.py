@@ -92,23 +92,29 @@ class GraspAffordance:
         )
 
 
+def grasp_poses(
+    positions: NDArray[np.float64], approaches: NDArray[np.float64], closings: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`grasp_frame` for (K, 3) arrays at once, as (K, 7) ``wxyz_xyz`` rows."""
+    z = approaches / np.linalg.norm(approaches, axis=1, keepdims=True)
+    x = closings - np.einsum("ij,ij->i", closings, z)[:, None] * z
+    nx = np.linalg.norm(x, axis=1)
+    bad = nx < 1e-9  # closing parallel to approach: the single-pose path picks a direction
+    x = x / np.where(bad, 1.0, nx)[:, None]
+    y = np.cross(z, x)
+    out = np.empty((len(z), 7))
+    out[:, :4] = quaternions_from_matrices(np.stack([x, y, z], axis=2))
+    out[:, 4:] = positions
+    for k in np.flatnonzero(bad):
+        out[k] = grasp_frame(positions[k], approaches[k], closings[k]).wxyz_xyz
+    return out
+
+
 def grasp_frames(
     positions: NDArray[np.float64], approaches: NDArray[np.float64], closings: NDArray[np.float64]
 ) -> list[SE3]:
     """:func:`grasp_frame` for (K, 3) arrays at once: the same poses, built in one pass."""
-    z = approaches / np.linalg.norm(approaches, axis=1, keepdims=True)
-    x = closings - np.einsum("ij,ij->i", closings, z)[:, None] * z
-    nx = np.linalg.norm(x, axis=1)
-    bad = nx < 1e-9
-    if bad.any():  # closing parallel to approach: the single-pose path picks a direction
-        return [
-            grasp_frame(p, a, c) for p, a, c in zip(positions, approaches, closings, strict=True)
-        ]
-    x = x / nx[:, None]
-    y = np.cross(z, x)
-    R = np.stack([x, y, z], axis=2)
-    q = quaternions_from_matrices(R)
-    return [SE3._from_valid(np.concatenate([q[k], positions[k]])) for k in range(len(q))]
+    return [SE3._from_valid(v) for v in grasp_poses(positions, approaches, closings)]
 
 
 def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -972,7 +972,10 @@ class GraspExecutor:
         T_up = SE3.from_rotation_and_translation(T_now.rotation(), [p[0], p[1], z])
         n = max(2, int(np.ceil((z - p[2]) / 0.01)) + 1)
         s = np.linspace(0.0, 1.0, n)
-        needed = int(np.searchsorted(p[2] + s * (z - p[2]), z_safe - 1e-9))
+        # The hand itself must clear the rim; the extra height for what it holds is taken as
+        # far as the arm reaches (the transport's via-point goes higher still).
+        z_needed = z_safe - self._hang
+        needed = int(np.searchsorted(p[2] + s * (z - p[2]), z_needed - 1e-9))
         q_path = self._ik_path(
             _interpolate(T_now, T_up, s[1:]), q_start, "lift", truncate_after=needed - 1
         )

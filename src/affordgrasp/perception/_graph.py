@@ -68,14 +68,19 @@ class RadiusGraph:
         e = keep[self.i] & keep[self.j]  # renumbering keeps the row order
         return RadiusGraph(int(keep.sum()), self.radius, new_index[self.i[e]], new_index[self.j[e]])
 
+    @cached_property
+    def _adjacency(self) -> csr_matrix:
+        return csr_matrix((np.ones(len(self.j)), self.j, self._indptr), shape=(self.n, self.n))
+
     def adjacency(self, edges: NDArray[np.bool_] | None = None) -> csr_matrix:
-        """(N, N) sparse matrix with a 1 per pair (upper triangle), optionally only ``edges``."""
+        """(N, N) sparse matrix with a 1 per pair (upper triangle), optionally only ``edges``.
+
+        The matrix of all pairs is built once and shared: do not modify it.
+        """
         if edges is None:
-            i, j, indptr = self.i, self.j, self._indptr
-        else:
-            i, j = self.i[edges], self.j[edges]
-            indptr = self._row_pointers(i)
-        return csr_matrix((np.ones(len(j)), j, indptr), shape=(self.n, self.n))
+            return self._adjacency
+        i, j = self.i[edges], self.j[edges]
+        return csr_matrix((np.ones(len(j)), j, self._row_pointers(i)), shape=(self.n, self.n))
 
     def neighbourhood_sum(self, values: NDArray[np.float64], rings: int) -> NDArray[np.float64]:
         """Sum of ``values`` (N, C) over each point's ``rings``-ring (itself included).

@@ -100,7 +100,7 @@ def crop_to_box(
     half = np.asarray(box.size) / 2
     # A NaN or infinite coordinate makes the height NaN or infinite, which fails both tests.
     with np.errstate(invalid="ignore", over="ignore"):
-        z_box = pts @ A[2]
+        z_box = _matmul_rows(pts, A[2])
     z_lo = np.float32(-half[2] + config.floor_margin - b[2])
     z_hi = np.float32(half[2] + config.above_rim - b[2])
     idx = np.flatnonzero((z_box > z_lo) & (z_box < z_hi))
@@ -108,8 +108,8 @@ def crop_to_box(
     x_lim = np.float32(half[0] - config.wall_margin)
     y_lim = np.float32(half[1] - config.wall_margin)
     with np.errstate(invalid="ignore", over="ignore"):
-        x_box = sub @ A[0] + np.float32(b[0])
-        y_box = sub @ A[1] + np.float32(b[1])
+        x_box = _matmul_rows(sub, A[0]) + np.float32(b[0])
+        y_box = _matmul_rows(sub, A[1]) + np.float32(b[1])
         keep = (np.abs(x_box) <= x_lim) & (np.abs(y_box) <= y_lim) & (sub[:, 2] > 0)
     idx = idx[keep]
     sub = np.take(pts, idx, axis=0)
@@ -129,8 +129,27 @@ def crop_to_box(
             f"margin {config.floor_margin} m); check world_from_camera and the box pose, "
             "or the box is empty"
         )
-    points_robot = sub @ R_robot_camera.T.astype(np.float32) + t_robot_camera.astype(np.float32)
+    R32, t32 = R_robot_camera.astype(np.float32), t_robot_camera.astype(np.float32)
+    points_robot = _matmul_rows(sub, R32.T) + t32
     return _take(cloud_camera, idx, points=points_robot, frame="robot")
+
+
+# OpenBLAS computes a product of a (rows, 3) matrix on the calling thread below 3072 rows.
+_BLAS_ROWS = 3000
+
+
+def _matmul_rows(points: NDArray[np.float32], m: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``points @ m`` for points (N, 3) and m (3,) or (3, K), float32, in blocks of rows.
+
+    OpenBLAS hands a longer product to its thread pool, whose spinning workers cost far more
+    than they save when the cores are shared: on a loaded 2-core machine the crop took about
+    8 ms per frame that way instead of 0.3 ms. Blocks below its threshold stay on this thread.
+    """
+    if len(points) <= _BLAS_ROWS:
+        out: NDArray[np.float32] = points @ m
+        return out
+    blocks = [points[k : k + _BLAS_ROWS] @ m for k in range(0, len(points), _BLAS_ROWS)]
+    return np.concatenate(blocks)
 
 
 def _take(

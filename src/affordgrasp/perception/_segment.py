@@ -124,8 +124,9 @@ def _smallest_eigen(
     )
     length = np.sqrt(np.where(use01, n01, np.where(use02, n02, n12)))
     ok = length > 0
-    normal[ok] /= length[ok, None]
-    normal[~ok] = (0.0, 0.0, 1.0)  # isotropic or empty neighbourhood: no preferred direction
+    normal /= np.where(ok, length, 1.0)[:, None]
+    if not ok.all():
+        normal[~ok] = (0.0, 0.0, 1.0)  # isotropic or empty neighbourhood: no preferred direction
     total = 3 * q
     variation = np.where(total > 0, np.maximum(lam0, 0) / np.where(total > 0, total, 1.0), 1 / 3)
     return normal, variation
@@ -211,11 +212,9 @@ def _merge_small_regions(
     small_label = np.bincount(lab[lab >= 0], minlength=m) < min_size
     small = (lab >= 0) & small_label[np.maximum(lab, 0)]
     # Merging only grows big regions, so only pairs that start in a small region ever matter.
-    e = small[graph.i] | small[graph.j]
-    src = np.concatenate([graph.i[e], graph.j[e]])
-    dst = np.concatenate([graph.j[e], graph.i[e]])
-    from_small = small[src]
-    src, dst = src[from_small], dst[from_small]
+    from_i, from_j = small[graph.i], small[graph.j]
+    src = np.concatenate([graph.i[from_i], graph.j[from_j]])
+    dst = np.concatenate([graph.j[from_i], graph.i[from_j]])
     for _ in range(3):  # a small region beside another small one may reach a big one later
         ls, ld = lab[src], lab[dst]
         cand = small_label[ls] & (ld >= 0) & ~small_label[np.maximum(ld, 0)]

@@ -34,7 +34,9 @@ class Segmentation:
         """One index array into ``cloud`` per segment label 0..n_segments-1."""
         if not len(self.labels):
             return []
-        order = np.argsort(self.labels, kind="stable")
+        # On 16-bit keys numpy's stable sort is a radix sort, several times faster.
+        small = self.n_segments < 2**15
+        order = np.argsort(self.labels.astype(np.int16) if small else self.labels, kind="stable")
         sorted_labels = self.labels[order]
         starts = np.searchsorted(sorted_labels, np.arange(self.n_segments + 1))
         return [order[starts[k] : starts[k + 1]] for k in range(self.n_segments)]
