@@ -44,15 +44,16 @@ def test_bad_spheres_are_refused() -> None:
 
 
 def test_the_pixel_preselection_drops_exactly_the_same_points() -> None:
-    """With the camera's intrinsics the filter tests only points under the spheres' image
-    footprints, and keeps exactly what the full test keeps, also for spheres off the optical
-    axis near the image border, close to the camera, and partly outside the image."""
+    """With the camera's intrinsics the filter tests each sphere only against the points under
+    its image footprint, and keeps exactly what the full test keeps, also for spheres off the
+    optical axis near the image border, close to the camera, partly outside the image, or
+    behind the camera."""
     from affordgrasp.io import CameraIntrinsics
 
     K = CameraIntrinsics(640, 480, 433.0, 433.0, 319.5, 239.5)
     rng = np.random.default_rng(3)
-    u = rng.uniform(0, 640, 60000)
-    v = rng.uniform(0, 480, 60000)
+    flat = rng.choice(640 * 480, 60000, replace=False)  # one point per pixel, as a depth image
+    u, v = flat % 640, flat // 640
     z = rng.uniform(0.3, 2.0, 60000)
     points = np.column_stack([(u - K.cx) / K.fx * z, (v - K.cy) / K.fy * z, z])
     pixels = np.column_stack([u, v]).astype(np.int32)
@@ -62,7 +63,7 @@ def test_the_pixel_preselection_drops_exactly_the_same_points() -> None:
     )
     spheres_camera = np.array(
         [[0.0, 0.0, 1.0, 0.1], [0.65, 0.45, 1.0, 0.12], [-0.7, 0.5, 1.2, 0.2],
-         [0.05, 0.0, 0.35, 0.1], [1.2, 0.0, 1.0, 0.3]]
+         [0.05, 0.0, 0.35, 0.1], [1.2, 0.0, 1.0, 0.3], [0.0, 0.0, -0.5, 0.3]]
     )  # fmt: skip
     spheres = np.column_stack([T.apply(spheres_camera[:, :3]), spheres_camera[:, 3]])
     full = self_filter(cloud, T, spheres)
@@ -71,3 +72,6 @@ def test_the_pixel_preselection_drops_exactly_the_same_points() -> None:
     assert np.array_equal(full.points, fast.points)
     assert full.pixels is not None and fast.pixels is not None
     assert np.array_equal(full.pixels, fast.pixels)
+    # Pixels that cannot be trusted (two points on one pixel) fall back to the full test.
+    shared = PointCloud(cloud.points, pixels=np.zeros_like(pixels))
+    assert np.array_equal(self_filter(shared, T, spheres, intrinsics=K).points, full.points)

@@ -360,3 +360,20 @@ def test_scene_command_failures_leave_no_output(
     out.mkdir()
     assert _run_scene(out) == 2
     assert "--overwrite" in capsys.readouterr().err
+
+
+def test_a_still_scene_is_not_rendered_twice_but_a_moved_one_is(empty_cell: Cell) -> None:
+    """Two captures of an unchanged cell share one clean render (the noise differs); once an
+    object has moved, the next capture shows it where it is now."""
+    cell = Cell([_cube()])
+    cell.drop_objects(np.random.default_rng(0))
+    cam = RGBDCamera(cell.model, cell.camera, noise=DepthNoise())
+    rng = np.random.default_rng(1)
+    a, b = cam.capture(cell.data, rng), cam.capture(cell.data, rng)
+    assert np.array_equal(a.rgb, b.rgb) and not np.array_equal(a.depth, b.depth)
+    clean = cam.render(cell.data)[1]
+    adr = cell.model.jnt_qposadr[cell.model.body(body_name(cell.objects[0])).jntadr[0]]
+    cell.data.qpos[adr : adr + 2] += 0.1  # test set-up: move the cube 14 cm
+    cell.step(1)
+    moved = cam.render(cell.data)[1]
+    assert np.count_nonzero(np.abs(moved - clean) > 0.01) > 500

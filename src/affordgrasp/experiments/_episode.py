@@ -14,12 +14,14 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from PIL import Image
 
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.experiments._referee import judge
 from affordgrasp.experiments._results import EpisodeResult, GraspRecord
+from affordgrasp.geometry import BoxSpec
 from affordgrasp.io import SceneSpec
 from affordgrasp.perception import Segmentation, self_filter
 from affordgrasp.pipeline import Pipeline, PipelineConfig
@@ -66,6 +68,17 @@ class EpisodeConfig:
 
 # Spheres covering a hand, along its TCP's z axis (out of the palm): (offset m, radius m), from
 # the fingertips' reach in front of the TCP back to the wrist and forearm.
+def _over_box(spheres: NDArray[np.float64], box: BoxSpec, above_rim: float) -> NDArray[np.float64]:
+    """The spheres (K, 4) that reach into ``box``'s inner volume or up to ``above_rim`` m above
+    its rim: the only part of a frame the pipeline keeps."""
+    local = box.to_box_frame(spheres[:, :3])
+    half = np.asarray(box.size) / 2
+    r = spheres[:, 3]
+    keep = (np.abs(local[:, 0]) <= half[0] + r) & (np.abs(local[:, 1]) <= half[1] + r)
+    keep &= (local[:, 2] >= -half[2] - r) & (local[:, 2] <= half[2] + above_rim + r)
+    return spheres[keep]
+
+
 @dataclass
 class Look:
     """What the robot saw and decided before one execution (for reports and the console)."""
@@ -145,9 +158,12 @@ def run_episode(
         scene = SceneSpec(first.T_robot_camera, cell.source_box, first.intrinsics)
         pipeline = Pipeline(scene, config=cfg.pipeline, seed=seed * 1000 + len(grasps))
         # The arms hold still during a look: one cover of the robot's own body serves all
-        # frames (its self-model at the measured joint positions).
-        spheres = kinematics.body_spheres(
-            {arm: robot.arm_joint_positions(arm) for arm in robot.arms}
+        # frames (its self-model at the measured joint positions), and only the spheres that
+        # reach into what the crop keeps matter.
+        spheres = _over_box(
+            kinematics.body_spheres({arm: robot.arm_joint_positions(arm) for arm in robot.arms}),
+            cell.source_box,
+            cfg.pipeline.preprocess.above_rim,
         )
         result = pipeline.process(
             self_filter(

@@ -44,54 +44,59 @@ def self_filter(
     centres = T_robot_camera.inverse().apply(s[:, :3])
     radii = s[:, 3]
     p = cloud_camera.points
-    candidates: NDArray[np.intp] | None = None
-    if intrinsics is not None and cloud_camera.pixels is not None:
-        candidates = _pixel_candidates(cloud_camera.pixels, centres, radii, intrinsics)
-    keep = np.ones(len(p), dtype=bool)
-    sub = p if candidates is None else p[candidates]
-    inside = np.zeros(len(sub), dtype=bool)
     c32, r2 = centres.astype(np.float32), (radii * radii).astype(np.float32)
+    if intrinsics is not None and cloud_camera.pixels is not None:
+        inside = _inside_by_pixels(p, cloud_camera.pixels, centres, radii, intrinsics)
+        if inside is not None:
+            return cloud_camera.select(~inside)
+    inside = np.zeros(len(p), dtype=bool)
     for c, rr in zip(c32, r2, strict=True):
-        d = sub - c
+        d = p - c
         inside |= np.einsum("ij,ij->i", d, d) <= rr
-    if candidates is None:
-        keep = ~inside
-    else:
-        keep[candidates[inside]] = False
-    return cloud_camera.select(keep)
+    return cloud_camera.select(~inside)
 
 
-def _pixel_candidates(
+def _inside_by_pixels(
+    points: NDArray[np.float32],
     pixels: NDArray[np.int32],
     centres_camera: NDArray[np.float64],
     radii: NDArray[np.float64],
     intrinsics: CameraIntrinsics,
-) -> NDArray[np.intp]:
-    """Indices of the points whose pixel lies in the image square around some sphere.
+) -> NDArray[np.bool_] | None:
+    """(N,) points inside some sphere, testing each sphere only against the points whose
+    pixel lies in the image square around it; None when the pixels cannot be used (a pixel
+    outside the image or shared by two points), so the caller tests every point.
 
     A point within r of a centre (x, y, z) projects at most f r (1 + |x| / z) / (z - r) pixels
     (along u; likewise along v) from the centre's projection; a sphere that reaches the camera
-    plane covers the whole image.
+    plane may cover any pixel, one wholly behind it none.
     """
     w, h = intrinsics.width, intrinsics.height
-    mask = np.zeros((h, w), dtype=bool)
+    u, v = pixels[:, 0].astype(np.intp), pixels[:, 1].astype(np.intp)
+    if len(u) and (u.min() < 0 or v.min() < 0 or u.max() >= w or v.max() >= h):
+        return None
+    index = np.full((h, w), -1, dtype=np.intp)
+    index[v, u] = np.arange(len(points))
+    if np.count_nonzero(index >= 0) != len(points):
+        return None
+    inside = np.zeros(len(points), dtype=bool)
     for c, r in zip(centres_camera, radii, strict=True):
+        if c[2] + r <= 0:
+            continue  # wholly behind the camera: it hides nothing
         near = c[2] - r
         if near <= 1e-3:
-            mask[:] = True
-            break
-        u = intrinsics.fx * c[0] / c[2] + intrinsics.cx
-        v = intrinsics.fy * c[1] / c[2] + intrinsics.cy
-        ru = intrinsics.fx * r * (1 + abs(c[0]) / c[2]) / near + 1
-        rv = intrinsics.fy * r * (1 + abs(c[1]) / c[2]) / near + 1
-        u0, u1 = int(max(np.floor(u - ru), 0)), int(min(np.ceil(u + ru), w - 1))
-        v0, v1 = int(max(np.floor(v - rv), 0)), int(min(np.ceil(v + rv), h - 1))
-        if u0 <= u1 and v0 <= v1:
-            mask[v0 : v1 + 1, u0 : u1 + 1] = True
-    uv = pixels.astype(np.intp)
-    valid = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-    hit = np.zeros(len(uv), dtype=bool)
-    hit[valid] = mask[uv[valid, 1], uv[valid, 0]]
-    # Points without a valid pixel cannot be placed in the image: test them all.
-    result: NDArray[np.intp] = np.flatnonzero(hit | ~valid)
-    return result
+            u0, u1, v0, v1 = 0, w - 1, 0, h - 1
+        else:
+            uc = intrinsics.fx * c[0] / c[2] + intrinsics.cx
+            vc = intrinsics.fy * c[1] / c[2] + intrinsics.cy
+            ru = intrinsics.fx * r * (1 + abs(c[0]) / c[2]) / near + 1
+            rv = intrinsics.fy * r * (1 + abs(c[1]) / c[2]) / near + 1
+            u0, u1 = int(max(np.floor(uc - ru), 0)), int(min(np.ceil(uc + ru), w - 1))
+            v0, v1 = int(max(np.floor(vc - rv), 0)), int(min(np.ceil(vc + rv), h - 1))
+            if u0 > u1 or v0 > v1:
+                continue
+        cand = index[v0 : v1 + 1, u0 : u1 + 1].ravel()
+        cand = cand[cand >= 0]
+        d = points[cand] - c.astype(np.float32)
+        inside[cand[np.einsum("ij,ij->i", d, d) <= np.float32(r * r)]] = True
+    return inside

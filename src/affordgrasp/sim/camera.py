@@ -163,7 +163,14 @@ class RGBDCamera:
         width, height: Image size, pixels (640 × 480 like a Kinect or Asus Xtion).
         noise: Depth noise model, or None for clean depth.
         depth_range: Returns outside (near, far), m, are 0 (no return), like a real sensor.
+
+    A scene that has not moved since the last render (no body moved by more than ``STILL``,
+    0.1 mm, nor turned by more than about 0.2 mrad: far below a pixel's footprint and the depth
+    noise) is not rendered again: the clean image would be the same, and each frame still
+    draws its own noise.
     """
+
+    STILL = 1e-4
 
     def __init__(
         self,
@@ -194,6 +201,7 @@ class RGBDCamera:
             raise InputError(
                 f"cannot render {width}x{height}: {e}; raise visual.global offwidth/offheight"
             ) from None
+        self._last: tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float32]] | None = None
 
     def T_robot_camera(self, data: mujoco.MjData) -> SE3:
         """Camera frame (OpenCV axes) to robot frame, from the camera's pose in ``data``."""
@@ -201,6 +209,19 @@ class RGBDCamera:
 
     def render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         """Clean colour (H, W, 3) uint8 and depth (H, W) float32, m, 0 outside ``depth_range``."""
+        state = np.concatenate([data.xpos.ravel(), data.xquat.ravel()])
+        last = self._last
+        if (
+            last is not None
+            and last[0].shape == state.shape
+            and float(np.max(np.abs(last[0] - state), initial=0.0)) <= self.STILL
+        ):
+            return last[1].copy(), last[2].copy()
+        rgb, depth = self._render(data)
+        self._last = (state, rgb.copy(), depth.copy())
+        return rgb, depth
+
+    def _render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         r = self._renderer
         r.update_scene(data, camera=self.camera)
         rgb = np.array(r.render(), dtype=np.uint8)
