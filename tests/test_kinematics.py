@@ -230,8 +230,10 @@ def test_seen_points_in_the_way_of_the_hand_make_a_grasp_not_collision_free(
     rng = np.random.default_rng(0)
     block = rng.uniform(-0.02, 0.02, size=(300, 3))
     own_top = np.array([0.62, 0.05, 0.91]) + block * [1.0, 1.0, 0.25]
-    # Under the wrist, 7 cm above the grasp, whichever way the hand is turned.
-    in_the_way = np.vstack([np.array([0.62, y, 0.97]) + block for y in (-0.125, 0.225)])
+    # Tall neighbours where the wrist passes, whichever way the hand is turned or tilted.
+    in_the_way = np.vstack(
+        [np.array([0.62, y, 1.0]) + block * [1.0, 1.0, 4.0] for y in (-0.125, 0.225)]
+    )
     far = np.array([0.5, 0.22, 0.85]) + block
     labels_own = np.full(len(own_top), 3)
 

@@ -1013,10 +1013,20 @@ class GraspExecutor:
         q_now = self._q()
         T_now = self.kinematics.fk(arm, q_now)
         T_place, q_place = self._place_pose(target_box, T_now.rotation(), q_now)
-        try:
-            traj = self._vmp_transport(T_now, T_place, q_now)
-        except _PhaseFailure as failure:
-            self._event("replanned", f"VMP path unusable ({failure.detail}); joint path instead")
+        traj = None
+        reason = ""
+        # The via-point clears the rims by the held object's reach if the arm gets there, else
+        # by as much of it as it can; the joint path, blind to what the hand holds, is last.
+        for share in (1.0, 0.5, 0.0):
+            try:
+                traj = self._vmp_transport(T_now, T_place, q_now, hang=share * self._hang)
+                break
+            except _PhaseFailure as failure:
+                reason = failure.detail
+            if self._hang == 0.0:
+                break
+        if traj is None:
+            self._event("replanned", f"VMP path unusable ({reason}); joint path instead")
             traj = self._joint_move(q_now, q_place, "transport")
         collision = self._collision_guard("transport")
 
@@ -1031,10 +1041,12 @@ class GraspExecutor:
 
         self._follow(traj, guard=guard)
 
-    def _vmp_transport(self, T_now: SE3, T_place: SE3, q_now: NDArray[np.float64]) -> _Trajectory:
+    def _vmp_transport(
+        self, T_now: SE3, T_place: SE3, q_now: NDArray[np.float64], *, hang: float
+    ) -> _Trajectory:
         c = self.config
         p0, p1 = T_now.translation, T_place.translation
-        rims = [b.top_z + c.safe_height + self._hang for b in self.kinematics.boxes.values()]
+        rims = [b.top_z + c.safe_height + hang for b in self.kinematics.boxes.values()]
         z_via = max([p0[2], p1[2], *rims]) + c.via_clearance
         via = np.array([(p0[0] + p1[0]) / 2, (p0[1] + p1[1]) / 2, z_via])
         n = max(20, int(np.ceil(np.linalg.norm(p1 - p0) / 0.01)))

@@ -32,9 +32,10 @@ from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.robot import Arm
 
 # Turns about the TCP's y axis tried in this order, degrees (0 first: the grasp as extracted).
-# Measured over six generated scenes: ±15° places about twice as many objects as no tilt;
-# ±30° adds no successes and more misses.
-DEFAULT_TILTS_DEG: tuple[float, ...] = (0.0, 15.0, -15.0)
+# bench/bench_reach.py, 3 cm above the floor of the cell's box: no tilt makes 44% of the grasps
+# feasible, ±15° 51%, ±30° 66%; over 8 seeded episodes ±30° cleared one object more at the same
+# success rate.
+DEFAULT_TILTS_DEG: tuple[float, ...] = (0.0, 15.0, -15.0, 30.0, -30.0)
 
 # Choosing between two feasible arms: the one on the object's side unless the other's joints
 # move this much less, rad.

@@ -212,6 +212,7 @@ def run_episode(
             phase_reached=str(report.phase_reached),
             sim_time_s=robot.time() - t0,
             duration_s=report.duration_s,
+            robot_detail=report.detail,
         )
         grasps.append(record)
         if on_grasp is not None:

@@ -18,6 +18,8 @@ class GraspRecord:
         phase_reached: Last phase of the execution state machine that was entered.
         sim_time_s: Simulated time at the end of the execution, s.
         duration_s: Simulated duration of the execution, s.
+        robot_detail: The robot's own account of a failed or rough execution (what its
+            sensors told it, e.g. the wrist force that stopped a move), None when all went well.
     """
 
     index: int
@@ -29,6 +31,7 @@ class GraspRecord:
     phase_reached: str
     sim_time_s: float
     duration_s: float
+    robot_detail: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
