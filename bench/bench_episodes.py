@@ -205,6 +205,7 @@ class Summary:
     wall_time_max_s: float
     failure_reasons: Counter[str] = field(default_factory=Counter)
     canceled: Counter[str] = field(default_factory=Counter)
+    pulls: Counter[str] = field(default_factory=Counter)
 
     @property
     def success_rate(self) -> float:
@@ -248,6 +249,7 @@ def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Summary]:
                 g["reason"] or "unknown" for r in rs for g in r["grasps"] if not g["success"]
             ),
             canceled=Counter(r["canceled"] for r in rs if r["canceled"]),
+            pulls=Counter(p["outcome"] for r in rs for p in r.get("pulls", [])),
         )
     return out
 
@@ -327,6 +329,9 @@ def format_report(doc: dict[str, Any]) -> str:
         canceled = ", ".join(f"{k}: {v}" for k, v in s.canceled.most_common()) or "none"
         lines.append(f"{s.policy}: {s.episodes} episodes; failure reasons: {reasons}")
         lines.append(f"{' ' * len(s.policy)}  canceled episodes: {canceled}")
+        if s.pulls:
+            pulls = ", ".join(f"{k} {v}" for k, v in s.pulls.most_common())
+            lines.append(f"{' ' * len(s.policy)}  pulls away from a wall: {pulls}")
     errors = doc.get("errors", [])
     lines.append(f"episodes that raised: {len(errors)}")
     for err in errors:

@@ -368,3 +368,48 @@ def test_an_unreachable_grasp_fails_before_the_arm_moves(world: World) -> None:
     assert not report.aborted and "reach" in (report.detail or "")
     assert np.max(np.abs(robot.arm_joint_positions(ARM) - q_initial)) < 0.02
     assert np.linalg.norm(robot.tcp_pose(ARM).translation - tcp_initial) < 0.005
+
+
+def test_a_pipe_against_a_wall_is_pulled_away_from_it(world: World) -> None:
+    """Head-camera frames -> segmentation -> pull affordance -> plan -> pull: the pipe lying
+    against the box's right wall ends at least 2 cm further from it (it rolls under the palm:
+    its centre moves at most half as far as the palm), the hand open and the arm
+    back home (the pipe is not grasped, only dragged by the pressed palm)."""
+    from affordgrasp.affordances import pull_affordances
+    from affordgrasp.execution import plan_pull
+
+    world.restore()
+    robot, cell = world.robot, world.cell
+    wall_y = cell.source_box.center[1] - cell.source_box.size[1] / 2
+    _lay_pipe(cell, (0.76, wall_y + PIPE_RADIUS + 0.01))
+    q0 = robot.arm_joint_positions(ARM)
+    frames = [robot.capture() for _ in range(5)]
+    pipeline = Pipeline(SceneSpec(frames[0].T_robot_camera, cell.source_box, frames[0].intrinsics))
+    for frame in frames:
+        result = pipeline.process(frame.cloud_camera)
+    assert result.segmentation is not None
+    pulls = pull_affordances(result.segmentation, cell.source_box)
+    assert pulls, "the pipe lies against the wall: it should get a pull"
+    plan = None
+    for pull in pulls:  # as the episode does: the first one an arm can do
+        assert pull.direction[1] > 0.99 and pull.wall_distance < 0.04
+        for arm in (ARM, OTHER):
+            plan = plan_pull(world.kinematics, pull, arm, q_current=robot.arm_joint_positions(arm))
+            if plan is not None:
+                break
+        if plan is not None:
+            break
+    assert plan is not None and plan.arm == ARM, pulls
+    before, _, _ = world.pipe_state()
+    report = world.executor.pull(plan)
+    after, in_box, _ = world.pipe_state()
+    assert report.outcome_hint == "pulled", report.detail
+    assert [e.phase for e in report.events if e.kind == "phase"] == [
+        Phase.PRE_POSE,
+        Phase.APPROACH,
+        Phase.DRAG,
+        Phase.RETURN,
+    ]
+    assert in_box and after[1] - before[1] > 0.02, after - before
+    assert robot.hand_closure(ARM) < 0.1
+    assert np.max(np.abs(robot.arm_joint_positions(ARM) - q0)) < 0.02

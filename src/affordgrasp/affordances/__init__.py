@@ -22,6 +22,7 @@ from affordgrasp.affordances._geometry import (
     pca,
 )
 from affordgrasp.affordances._manual import manual_affordance, points_under_line
+from affordgrasp.affordances._pull import PullAffordance, PullConfig, pull_affordances
 from affordgrasp.affordances._temporal import (
     TemporalCluster,
     TemporalFilter,
@@ -39,6 +40,8 @@ __all__ = [
     "OrientedBox",
     "PcaExtractor",
     "PrincipalAxes",
+    "PullAffordance",
+    "PullConfig",
     "TemporalCluster",
     "TemporalFilter",
     "TemporalFilterConfig",
@@ -53,5 +56,6 @@ __all__ = [
     "oriented_bounding_boxes",
     "pca",
     "points_under_line",
+    "pull_affordances",
     "register_extractor",
 ]

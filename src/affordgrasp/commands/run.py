@@ -42,6 +42,17 @@ def _print_grasp(r: GraspRecord) -> None:
     )
 
 
+def _print_pull(p: dict[str, object]) -> None:
+    x, y, z = (float(v) for v in p["contact"])  # type: ignore[attr-defined]
+    gap = float(p["wall_distance"])  # type: ignore[arg-type]
+    detail = f": {p['robot_detail']}" if p.get("robot_detail") else ""
+    print(
+        f"pull      {p['arm']!s:5s} at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m  away from a wall "
+        f"({gap * 100:.0f} cm from it)  {p['outcome']}{detail}",
+        flush=True,
+    )
+
+
 def _print_look(look: Look) -> None:
     green = sum(is_executable(a) for a in look.affordances if a.labels)
     print(
@@ -63,12 +74,15 @@ def run(args: argparse.Namespace) -> int:
         config=EpisodeConfig(n_objects=args.n_objects),
         on_grasp=_print_grasp,
         on_look=_print_look,
+        on_pull=_print_pull,
     )
     write_json_atomic(args.out, result.to_dict())
     rate = result.successful_grasps / max(result.grasp_executions, 1)
     print(
         f"cleared {result.objects_cleared}/{result.objects_total} objects with "
-        f"{result.grasp_executions} grasp executions ({rate:.0%} successful); "
+        f"{result.grasp_executions} grasp executions ({rate:.0%} successful)"
+        + (f" and {len(result.pulls)} pulls" if result.pulls else "")
+        + "; "
         f"{result.sim_time_s:.0f} s simulated, {result.wall_time_s:.0f} s wall"
         + (f"; canceled: {result.canceled}" if result.canceled else "")
     )

@@ -23,12 +23,14 @@ if TYPE_CHECKING:
     from affordgrasp.execution._feasibility import (
         DEFAULT_TILTS_DEG,
         GraspPlan,
+        PullPlan,
         SeenObstacles,
         can_place,
         find_place_pose,
         grasp_variants,
         label_affordances,
         plan_grasp,
+        plan_pull,
         prepose_of,
     )
     from affordgrasp.execution._kinematics import ArmKinematics, Contact, IKResult, KinematicsConfig
@@ -48,6 +50,7 @@ __all__ = [
     "IKResult",
     "KinematicsConfig",
     "Phase",
+    "PullPlan",
     "SeenObstacles",
     "VMPConfig",
     "can_place",
@@ -56,6 +59,7 @@ __all__ = [
     "label_affordances",
     "placing_demonstration",
     "plan_grasp",
+    "plan_pull",
     "prepose_of",
 ]
 
@@ -68,12 +72,14 @@ _LAZY = {
     "KinematicsConfig": "_kinematics",
     "DEFAULT_TILTS_DEG": "_feasibility",
     "GraspPlan": "_feasibility",
+    "PullPlan": "_feasibility",
     "SeenObstacles": "_feasibility",
     "can_place": "_feasibility",
     "find_place_pose": "_feasibility",
     "grasp_variants": "_feasibility",
     "label_affordances": "_feasibility",
     "plan_grasp": "_feasibility",
+    "plan_pull": "_feasibility",
     "prepose_of": "_feasibility",
     "FAILURE_CODES": "_executor",
     "ExecutionError": "_executor",

@@ -46,6 +46,7 @@ from affordgrasp.errors import AffordgraspError, InputError
 from affordgrasp.execution._feasibility import (
     SAFE_HEIGHT,
     GraspPlan,
+    PullPlan,
     SeenObstacles,
     can_place,
     find_place_pose,
@@ -78,7 +79,7 @@ def _resample_joint_path(
 
 class Phase(enum.StrEnum):
     """Phases of one grasp execution, in order; RECOVER is the way back after an abort or a
-    failure."""
+    failure. A pull goes PRE_POSE, APPROACH, DRAG, RETURN."""
 
     PRE_POSE = "pre_pose"
     APPROACH = "approach"
@@ -88,6 +89,7 @@ class Phase(enum.StrEnum):
     RELEASE = "release"
     RETURN = "return"
     RECOVER = "recover"
+    DRAG = "drag"  # pulls only: the pressed palm drags an object (after APPROACH)
 
 
 # What the robot can tell by itself went wrong (``ExecutionReport.reason``).
@@ -123,6 +125,11 @@ class ExecutorConfig:
         empty_closure: A closed hand at or above this closure holds nothing.
         place_height: TCP height above the target box's rim where the object is released.
         via_clearance: Height of the transport's via-point above the higher end point.
+        press_depth: On a pull, how far the TCP goes on down after the palm met the object,
+            m: the servos' stiffness turns it into the normal force that drags by friction.
+        drag_speed: TCP speed of a pull's drag, m/s.
+        drag_force: Change of the wrist force (N) from the loaded press that stops a drag: the
+            object met a wall or another object.
         max_hang: Cap on how far a held object may reach below the hand, m. While the hand is
             closed the safe heights, the transport's via-point and the release height grow by
             the object's reach: its seen points' largest distance from the grasp centre (an
@@ -161,6 +168,9 @@ class ExecutorConfig:
     place_height: float = 0.08
     via_clearance: float = 0.05
     max_hang: float = 0.35
+    press_depth: float = 0.015
+    drag_speed: float = 0.05
+    drag_force: float = 80.0
     release_time: float = 0.4
     joint_tolerance: float = 0.02
     path_tolerance: float = 0.01
@@ -177,6 +187,7 @@ class ExecutorConfig:
             Phase.RELEASE: 3.0,
             Phase.RETURN: 15.0,
             Phase.RECOVER: 20.0,
+            Phase.DRAG: 10.0,
         }
     )
 
@@ -194,6 +205,8 @@ class ExecutorConfig:
             "release_time",
             "joint_tolerance",
             "idle_joint_speed",
+            "drag_speed",
+            "drag_force",
         )
         for name in positive:
             v = getattr(self, name)
@@ -209,6 +222,8 @@ class ExecutorConfig:
             "via_clearance",
             "path_tolerance",
             "motion_clearance",
+            "max_hang",
+            "press_depth",
         )
         for name in non_negative:
             v = getattr(self, name)
@@ -249,8 +264,9 @@ class ExecutionReport:
     Attributes:
         phase_reached: The last phase entered before the end (or the abort/failure).
         aborted: The operator (``abort``) stopped it.
-        outcome_hint: "placed" when the robot believes it placed an object, else "failed"
-            or "aborted". The referee judges from where objects really are.
+        outcome_hint: "placed" when the robot believes it placed an object ("pulled" when it
+            dragged one, for a pull), else "failed" or "aborted". The referee judges from where
+            objects really are.
         reason: A code from :data:`FAILURE_CODES` ("missed", "dropped", "collided",
             "unreachable", "timeout", "aborted"), None when placed.
         duration_s: Robot time from the call to the arm being back, s.
@@ -264,7 +280,7 @@ class ExecutionReport:
 
     phase_reached: Phase
     aborted: bool
-    outcome_hint: Literal["placed", "failed", "aborted"]
+    outcome_hint: Literal["placed", "pulled", "failed", "aborted"]
     reason: FailureCode | None
     duration_s: float
     events: tuple[ExecutionEvent, ...]
@@ -462,6 +478,93 @@ class GraspExecutor:
             returned=self._at_initial(),
         )
 
+    def pull(
+        self,
+        plan: PullPlan,
+        *,
+        abort: Callable[[], bool] | None = None,
+        on_phase: Callable[[Phase], None] | None = None,
+    ) -> ExecutionReport:
+        """Press the open palm on an object and drag it (see ``PullAffordance``), then return.
+
+        Pre-pose and guarded approach as for a grasp, a further ``press_depth`` down to load
+        the contact, the drag at ``drag_speed``, straight up and back. The drag stops early (not
+        a failure) when the wrist force changes by more than ``drag_force``. Ends with the arm at
+        the joint positions it had when called.
+
+        Args:
+            plan: From ``plan_pull``, for one of the robot's arms.
+            abort: Polled every control tick; True stops the pull and recovers.
+            on_phase: Called with each phase as it is entered.
+        """
+        arm = plan.arm
+        if arm not in self.robot.arms:
+            raise ExecutionError(f"the robot has no {arm!r} arm; it has {self.robot.arms}")
+        self._reset(arm=arm, abort=abort, on_phase=on_phase)
+        c = self.config
+        contact = False
+        try:
+            self._enter(Phase.PRE_POSE)
+            self._pre_pose(plan.press)
+            self._enter(Phase.APPROACH)
+            contact = self._approach(plan.press)
+            if not contact:
+                raise _PhaseFailure("missed", "the palm met nothing to press on")
+            self._enter(Phase.DRAG)
+            q = self._q()
+            T_now = self.kinematics.fk(arm, q)
+            T_press = SE3.from_rotation_and_translation(
+                T_now.rotation(), T_now.translation - np.array([0.0, 0.0, c.press_depth])
+            )
+            press = self._cartesian(T_now, T_press, q, v_max=c.approach_speed, what="press")
+            self._follow(press)
+            self._hold(0.1, press.q[-1])  # let the press force settle: the drag's reference
+            # The drag keeps the commanded press depth (the measured TCP stays higher, held up
+            # by the object: that difference is what presses).
+            shift = plan.T_robot_tcp_end.translation - plan.press.T_robot_tcp_grasp.translation
+            T_end = SE3.from_rotation_and_translation(
+                T_press.rotation(), T_press.translation + shift
+            )
+            f0 = self._force()
+
+            def guard() -> bool:
+                df = float(np.linalg.norm(self._force() - f0))
+                if df > c.drag_force:
+                    self._event("contact", f"the drag stopped: wrist force changed by {df:.1f} N")
+                    return True
+                return False
+
+            self._follow(
+                self._cartesian(T_press, T_end, press.q[-1], v_max=c.drag_speed, what="drag"),
+                guard=guard,
+            )
+            self._enter(Phase.RETURN)
+            self._go_back()
+        except _PhaseFailure as stop:
+            self._event("abort" if stop.code == "aborted" else "failure", stop.detail)
+            phase = self._phase
+            returned = self._recover()
+            return self._report(
+                phase,
+                aborted=stop.code == "aborted",
+                outcome="aborted" if stop.code == "aborted" else "failed",
+                reason=stop.code,
+                detail=stop.detail,
+                contact=contact,
+                plan=plan.press,
+                returned=returned,
+            )
+        return self._report(
+            Phase.RETURN,
+            aborted=False,
+            outcome="pulled",
+            reason=None,
+            detail=None,
+            contact=contact,
+            plan=plan.press,
+            returned=self._at_initial(),
+        )
+
     # --- bookkeeping ----------------------------------------------------------------------------
 
     def _reset(
@@ -504,7 +607,7 @@ class GraspExecutor:
         phase: Phase,
         *,
         aborted: bool,
-        outcome: Literal["placed", "failed", "aborted"],
+        outcome: Literal["placed", "pulled", "failed", "aborted"],
         reason: FailureCode | None,
         detail: str | None,
         contact: bool,

@@ -11,13 +11,13 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
 
-from affordgrasp.affordances import GraspAffordance
+from affordgrasp.affordances import GraspAffordance, PullAffordance, PullConfig, pull_affordances
 from affordgrasp.errors import InputError
 from affordgrasp.experiments._referee import judge
 from affordgrasp.experiments._results import EpisodeResult, GraspRecord
@@ -25,7 +25,11 @@ from affordgrasp.geometry import BoxSpec
 from affordgrasp.io import SceneSpec
 from affordgrasp.perception import Segmentation, self_filter
 from affordgrasp.pipeline import Pipeline, PipelineConfig
+from affordgrasp.robot import Robot
 from affordgrasp.selection import FailureMemory, SelectionContext, get_policy
+
+if TYPE_CHECKING:
+    from affordgrasp.execution import ArmKinematics, PullPlan
 
 Mode = Literal["autonomous"]
 MODES: tuple[str, ...] = ("autonomous",)
@@ -45,6 +49,10 @@ class EpisodeConfig:
         sleep: Let resting bodies sleep in the physics (``CellConfig.sleep``, woken by any
             contact): a pile at rest costs nothing while the arm moves.
         pipeline: Perception and affordance settings.
+        max_pulls: Beyond the paper: when no grasp is left, pull an object lying against a
+            wall away from it (``PullAffordance``) and look again, at most this many times
+            per episode; 0 keeps the paper's protocol. Pulls are not grasp executions.
+        pull: Which objects get pulls and how far.
     """
 
     n_objects: int = 6
@@ -55,6 +63,8 @@ class EpisodeConfig:
     settle_s: float = 0.5
     sleep: bool = True
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    max_pulls: int = 6
+    pull: PullConfig = field(default_factory=PullConfig)
 
     def __post_init__(self) -> None:
         if self.n_objects < 1 or self.frames_per_look < 1 or self.max_failures < 1:
@@ -64,10 +74,10 @@ class EpisodeConfig:
             )
         if self.max_sim_time_s <= 0 or self.frame_interval_s < 0 or self.settle_s < 0:
             raise InputError("EpisodeConfig times must be positive")
+        if self.max_pulls < 0:
+            raise InputError(f"EpisodeConfig.max_pulls must be >= 0, got {self.max_pulls}")
 
 
-# Spheres covering a hand, along its TCP's z axis (out of the palm): (offset m, radius m), from
-# the fingertips' reach in front of the TCP back to the wrist and forearm.
 def _over_box(spheres: NDArray[np.float64], box: BoxSpec, above_rim: float) -> NDArray[np.float64]:
     """The spheres (K, 4) that reach into ``box``'s inner volume or up to ``above_rim`` m above
     its rim: the only part of a frame the pipeline keeps."""
@@ -77,6 +87,29 @@ def _over_box(spheres: NDArray[np.float64], box: BoxSpec, above_rim: float) -> N
     keep = (np.abs(local[:, 0]) <= half[0] + r) & (np.abs(local[:, 1]) <= half[1] + r)
     keep &= (local[:, 2] >= -half[2] - r) & (local[:, 2] <= half[2] + above_rim + r)
     return spheres[keep]
+
+
+def _next_pull(
+    seg: Segmentation,
+    box: BoxSpec,
+    kinematics: ArmKinematics,
+    robot: Robot,
+    done: Sequence[dict[str, object]],
+    config: PullConfig,
+) -> tuple[PullAffordance, PullPlan] | None:
+    """The first pull (nearest its wall first) that an arm can do and that does not repeat an
+    earlier one (its contact within 5 cm of an earlier contact)."""
+    from affordgrasp.execution import plan_pull
+
+    before = np.array([d["contact"] for d in done], dtype=np.float64).reshape(-1, 3)
+    for pull in pull_affordances(seg, box, config=config):
+        if len(before) and np.min(np.linalg.norm(before - pull.contact, axis=1)) < 0.05:
+            continue
+        for arm in robot.arms:
+            plan = plan_pull(kinematics, pull, arm, q_current=robot.arm_joint_positions(arm))
+            if plan is not None:
+                return pull, plan
+    return None
 
 
 @dataclass
@@ -100,6 +133,7 @@ def run_episode(
     on_grasp: Callable[[GraspRecord], None] | None = None,
     on_look: Callable[[Look], None] | None = None,
     on_start: Callable[[object], None] | None = None,
+    on_pull: Callable[[dict[str, object]], None] | None = None,
 ) -> EpisodeResult:
     """Run one episode: build and settle a seeded scene, then look, select, execute, judge
     until the box is empty or a cancel rule fires.
@@ -137,6 +171,7 @@ def run_episode(
     executor = GraspExecutor(robot, kinematics)
     memory = FailureMemory()
     grasps: list[GraspRecord] = []
+    pulls: list[dict[str, object]] = []
     # Referee: the objects that count are those that settled in the source box.
     total = sum(s.in_box for s in cell.object_states())
     canceled: str | None = None
@@ -192,8 +227,27 @@ def run_episode(
         if on_look is not None:
             on_look(Look(labelled, seg, scene, rgb, chosen))
         if chosen is None or not chosen.labels or chosen.labels.get("arm") is None:
-            canceled = "no reachable affordance"
-            break
+            plan = None
+            if seg is not None and len(pulls) < cfg.max_pulls:
+                plan = _next_pull(seg, cell.source_box, kinematics, robot, pulls, cfg.pull)
+            if plan is None:
+                canceled = "no reachable affordance"
+                break
+            pull, pull_plan = plan
+            pull_report = executor.pull(pull_plan)
+            robot.wait(cfg.settle_s)
+            pulls.append(
+                {
+                    **pull.to_dict(),
+                    "arm": pull_plan.arm,
+                    "outcome": pull_report.outcome_hint,
+                    "robot_detail": pull_report.detail,
+                    "sim_time_s": round(robot.time() - t0, 3),
+                }
+            )
+            if on_pull is not None:
+                on_pull(pulls[-1])
+            continue
         arm = chosen.labels["arm"]
         before = cell.object_states()
         report = executor.execute(chosen, arm, target_box=cell.target_box, obstacles=obstacles)
@@ -234,4 +288,5 @@ def run_episode(
         canceled=canceled,
         grasps=grasps,
         objects=[s.to_dict() for s in final],
+        pulls=pulls,
     )

@@ -46,6 +46,7 @@ class EpisodeResult:
 
     Attributes mirror RESULT.json; ``canceled`` is None when the box was cleared, else why the
     episode stopped (10 failed grasps, 10 min of simulated time, no reachable affordance).
+    ``pulls`` lists the objects pulled away from a wall (beyond the paper; not grasp executions).
     """
 
     mode: str
@@ -61,6 +62,7 @@ class EpisodeResult:
     canceled: str | None
     grasps: list[GraspRecord] = field(default_factory=list)
     objects: list[dict[str, Any]] = field(default_factory=list)
+    pulls: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -77,4 +79,5 @@ class EpisodeResult:
             "canceled": self.canceled,
             "grasps": [g.to_dict() for g in self.grasps],
             "objects": self.objects,
+            "pulls": self.pulls,
         }

@@ -1,0 +1,74 @@
+"""Pull affordances: objects against a box wall get a drag away from it, others none."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from affordgrasp.affordances import PullConfig, pull_affordances
+from affordgrasp.errors import InputError
+from affordgrasp.geometry import BoxSpec
+from affordgrasp.io import PointCloud
+from affordgrasp.perception import Segmentation
+
+BOX = BoxSpec(center=(0.66, 0.0, 0.91), size=(0.56, 0.76, 0.22))
+
+
+def _top(lo: tuple[float, float], hi: tuple[float, float], z: float, n: int = 400) -> np.ndarray:
+    """Points on a horizontal top face, robot frame."""
+    rng = np.random.default_rng(int(1000 * (lo[0] + lo[1] + z)) % 2**32)
+    xy = rng.uniform(lo, hi, (n, 2))
+    return np.column_stack([xy, np.full(n, z)])
+
+
+def _segmentation(*objects: np.ndarray) -> Segmentation:
+    points = np.concatenate(objects).astype(np.float32)
+    labels = np.concatenate([np.full(len(o), k) for k, o in enumerate(objects)]).astype(np.int32)
+    return Segmentation(
+        PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
+        np.zeros(len(points), np.float32), np.array([0.2, 0.0, 1.7]),
+    )  # fmt: skip
+
+
+def test_an_object_against_the_right_wall_is_pulled_away_from_it() -> None:
+    """A canal 1 cm from the box's -y wall gets one pull: along +y, the palm's centre far
+    enough from the wall for the hand and wrist (8.5 cm), on the object's top, dragged until
+    the object would be 15 cm from the wall; an object in the middle gets none."""
+    wall = BOX.center[1] - BOX.size[1] / 2
+    canal = _top((0.60, wall + 0.01), (0.85, wall + 0.11), 0.85)
+    middle = _top((0.60, -0.05), (0.80, 0.05), 0.86)
+    (pull,) = pull_affordances(_segmentation(canal, middle), BOX)
+    assert pull.segment == 0
+    np.testing.assert_allclose(pull.direction, [0.0, 1.0, 0.0], atol=1e-12)
+    assert pull.wall_distance == pytest.approx(0.01, abs=0.002)
+    assert pull.contact[1] - wall == pytest.approx(0.085, abs=1e-9)
+    assert pull.contact[2] == pytest.approx(0.85, abs=1e-6)
+    assert pull.distance == pytest.approx(0.15 - pull.wall_distance, abs=1e-9)
+    d = pull.to_dict()
+    assert set(d) == {"contact", "direction", "distance", "segment", "wall_distance"}
+
+
+def test_a_yawed_box_pulls_along_its_own_wall_normal() -> None:
+    """In a box turned 30° about z, the drag runs along the turned wall's inward normal."""
+    box = BoxSpec(center=BOX.center, size=BOX.size, yaw=np.deg2rad(30.0))
+    R = box.R_robot_box()
+    local = _top((-0.1, -0.37), (0.1, -0.27), 0.0) + np.array([0.0, 0.0, -0.06])
+    obj = local @ R.T + np.asarray(box.center)
+    (pull,) = pull_affordances(_segmentation(obj), box)
+    np.testing.assert_allclose(pull.direction, R @ [0.0, 1.0, 0.0], atol=1e-12)
+
+
+def test_an_object_too_narrow_for_the_palm_beside_the_wall_gets_no_pull() -> None:
+    """A 3 cm wide strip along the wall: where the palm fits (8.5 cm out) there is nothing to
+    press on, so no pull."""
+    wall = BOX.center[1] - BOX.size[1] / 2
+    strip = _top((0.60, wall + 0.005), (0.85, wall + 0.035), 0.84)
+    assert pull_affordances(_segmentation(strip), BOX) == []
+
+
+def test_bad_pull_settings_are_refused() -> None:
+    """Non-positive distances and counts raise InputError naming the field."""
+    with pytest.raises(InputError, match="near_wall"):
+        PullConfig(near_wall=0.0)
+    with pytest.raises(InputError, match="min_points"):
+        PullConfig(min_points=0)
