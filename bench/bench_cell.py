@@ -19,10 +19,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco
 
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.cli import main as cli

@@ -338,6 +338,13 @@ def _min_jerk(s: NDArray[np.float64]) -> NDArray[np.float64]:
 # Peak speed of a minimum-jerk profile, relative to the mean speed.
 _MIN_JERK_PEAK = 15.0 / 8.0
 
+# Margin, m, by which a held object's reach must clear a known box's wall (``_held_clash``).
+_HELD_MARGIN = 0.02
+
+# Share of the lift's duration after which it is guarded against collisions (the reading then
+# is the reference: the object's weight is taken by then).
+_LIFT_GUARD_DELAY = 0.4
+
 
 def placing_demonstration(n: int = 200) -> NDArray[np.float64]:
     """(n, 3) demonstration of a placing motion, m: lift, carry 0.6 m aside, lower by 5 cm.
@@ -911,23 +918,7 @@ class GraspExecutor:
     ) -> _Trajectory:
         """A collision-free joint-space move (straight, or around obstacles by RRT-connect),
         minimum-jerk along the path, TCP and joint speeds capped."""
-        waypoints = self.kinematics.plan_joint_path(
-            self._arm,
-            q_from,
-            q_to,
-            q_other=self._q_other(),
-            hand_closed=self._hand_closed,
-            tolerance=self._path_tolerance(),
-            clearance=self.config.motion_clearance,
-        )
-        if waypoints is None:
-            raise _PhaseFailure("unreachable", f"{what}: no collision-free joint path")
-        q, s, _ = _resample_joint_path(waypoints)
-        tcp = np.array([self.kinematics.fk(self._arm, qk).translation for qk in q])
-        R0 = self.kinematics.fk(self._arm, q[0]).rotation()
-        R1 = self.kinematics.fk(self._arm, q[-1]).rotation()
-        duration = self._timing(tcp, rotation_angle(R0, R1), q, self.config.max_tcp_speed)
-        return _Trajectory(duration * _inverse_min_jerk(s), q)
+        return self._joint_move_through([q_from, q_to], what)
 
     # --- phases ---------------------------------------------------------------------------------
 
@@ -1087,7 +1078,20 @@ class GraspExecutor:
         s = s[: len(q_path)]
         tcp = p[None] + (s * (z - p[2]))[:, None] * np.array([0.0, 0.0, 1.0])
         duration = self._timing(tcp, 0.0, q_path, c.lift_speed)
-        self._follow(_Trajectory(duration * _inverse_min_jerk(s / s[-1]), q_path))
+        # Guarded once the object hangs from the hand (its weight taken, the press on the pile
+        # released): a lift that pulls what it holds against something (the other hand, a wall,
+        # a neighbour it is caught on) stops instead of tearing on.
+        armed: dict[str, Callable[[], bool]] = {}
+        t_arm = self.robot.time() + _LIFT_GUARD_DELAY * duration
+
+        def guard() -> bool:
+            if "collision" not in armed:
+                if self.robot.time() < t_arm:
+                    return False
+                armed["collision"] = self._collision_guard("lift")
+            return armed["collision"]()
+
+        self._follow(_Trajectory(duration * _inverse_min_jerk(s / s[-1]), q_path), guard=guard)
 
     def _place_pose(
         self, target_box: BoxSpec, R_now: NDArray[np.float64], q_now: NDArray[np.float64]
@@ -1128,9 +1132,10 @@ class GraspExecutor:
                 reason = failure.detail
             if self._hang == 0.0:
                 break
+        trajs = [traj] if traj is not None else []
         if traj is None:
             self._event("replanned", f"VMP path unusable ({reason}); joint path instead")
-            traj = self._joint_move(q_now, q_place, "transport")
+            trajs = self._held_joint_transport(q_now, T_now, T_place, q_place, target_box)
         collision = self._collision_guard("transport")
 
         def guard() -> bool:
@@ -1142,7 +1147,117 @@ class GraspExecutor:
                 )
             return collision()
 
-        self._follow(traj, guard=guard)
+        for part in trajs:
+            self._follow(part, guard=guard)
+
+    def _held_clash(self, q_path: NDArray[np.float64]) -> str | None:
+        """Where a joint path would sweep the held object into a known box's wall: the object
+        reaches up to ``_hang`` from the TCP (below it, or sideways as it swings), so within
+        that distance of a wall (horizontally) the TCP must be that much above the rim. The
+        joint planner's collision model knows the hand, not what it holds. None when clear."""
+        if not self._hand_closed or self._hang <= 0.0:
+            return None
+        reach = self._hang + self.kinematics.config.wall + _HELD_MARGIN
+        for q in q_path:
+            p = self.kinematics.fk(self._arm, q).translation
+            for name, box in self.kinematics.boxes.items():
+                near_wall = abs(float(box.wall_distance(p[None])[0])) < reach
+                if near_wall and p[2] - self._hang < box.top_z + _HELD_MARGIN:
+                    return (
+                        f"the held object (reach {self._hang:.2f} m) would meet the {name} "
+                        f"box's wall with the TCP at {np.round(p, 3).tolist()}"
+                    )
+        return None
+
+    def _held_joint_transport(
+        self,
+        q_now: NDArray[np.float64],
+        T_now: SE3,
+        T_place: SE3,
+        q_place: NDArray[np.float64],
+        target_box: BoxSpec,
+    ) -> list[_Trajectory]:
+        """The transport when no VMP path is reachable: a joint-space move to a pose above the
+        release pose high enough for the held object to clear the target box's rim (directly,
+        else through a pose over the rims between the boxes), then straight down to the
+        release pose. Every joint path is checked against the held object's reach
+        (``_held_clash``); none clear: "unreachable" (the hand opens where it is, over the box
+        it lifted from) rather than dragging the object over a wall."""
+        c = self.config
+        p_place = T_place.translation
+        z_clear = target_box.top_z + self._hang + 2 * _HELD_MARGIN
+        why = "no pose above the target box"
+        for z in dict.fromkeys(
+            (max(z_clear + c.via_clearance, p_place[2]), max(z_clear, p_place[2]))
+        ):
+            T_high = SE3.from_rotation_and_translation(
+                T_place.rotation(), [p_place[0], p_place[1], z]
+            )
+            try:
+                q_high = (
+                    q_place
+                    if z <= p_place[2] + 1e-6
+                    else self._goal_ik(T_high, q_place, "transport")
+                )
+            except _PhaseFailure as failure:
+                why = failure.detail
+                continue
+            rims = max(b.top_z for b in self.kinematics.boxes.values())
+            p0 = T_now.translation
+            z_via = rims + self._hang + 2 * _HELD_MARGIN + c.via_clearance
+            T_via = SE3.from_rotation_and_translation(
+                T_place.rotation(), [(p0[0] + p_place[0]) / 2, (p0[1] + p_place[1]) / 2, z_via]
+            )
+            for via in (None, T_via):
+                try:
+                    stops = [q_now, q_high]
+                    if via is not None:
+                        stops.insert(1, self._goal_ik(via, (q_now + q_high) / 2, "transport"))
+                    traj = self._joint_move_through(stops, "transport")
+                except _PhaseFailure as failure:
+                    why = failure.detail
+                    continue
+                clash = self._held_clash(traj.q)
+                if clash is not None:
+                    why = clash
+                    continue
+                if q_high is q_place:
+                    return [traj]
+                down = self._cartesian(
+                    T_high,
+                    T_place,
+                    traj.q[-1],
+                    v_max=c.max_tcp_speed / 2,
+                    what="lowering into the target box",
+                    q_goal=q_place,
+                )
+                return [traj, down]
+        raise _PhaseFailure("unreachable", f"transport: {why}")
+
+    def _joint_move_through(self, stops: Sequence[NDArray[np.float64]], what: str) -> _Trajectory:
+        """One minimum-jerk joint trajectory through collision-free joint paths (straight, or
+        around obstacles by RRT-connect) between consecutive ``stops``, TCP and joint speeds
+        capped."""
+        legs: list[NDArray[np.float64]] = []
+        for q_from, q_to in itertools.pairwise(stops):
+            waypoints = self.kinematics.plan_joint_path(
+                self._arm,
+                q_from,
+                q_to,
+                q_other=self._q_other(),
+                hand_closed=self._hand_closed,
+                tolerance=self._path_tolerance(),
+                clearance=self.config.motion_clearance,
+            )
+            if waypoints is None:
+                raise _PhaseFailure("unreachable", f"{what}: no collision-free joint path")
+            legs.append(waypoints if not legs else waypoints[1:])
+        q, s, _ = _resample_joint_path(np.concatenate(legs))
+        tcp = np.array([self.kinematics.fk(self._arm, qk).translation for qk in q])
+        R0 = self.kinematics.fk(self._arm, q[0]).rotation()
+        R1 = self.kinematics.fk(self._arm, q[-1]).rotation()
+        duration = self._timing(tcp, rotation_angle(R0, R1), q, self.config.max_tcp_speed)
+        return _Trajectory(duration * _inverse_min_jerk(s), q)
 
     def _vmp_transport(
         self, T_now: SE3, T_place: SE3, q_now: NDArray[np.float64], *, hang: float
