@@ -461,19 +461,7 @@ class GraspExecutor:
                     returned=returned,
                 )
         except _PhaseFailure as stop:
-            phase = self._phase
-            self._event("abort" if stop.code == "aborted" else "failure", stop.detail)
-            returned = self._recover()
-            return self._report(
-                phase,
-                aborted=stop.code == "aborted",
-                outcome="aborted" if stop.code == "aborted" else "failed",
-                reason=stop.code,
-                detail=stop.detail,
-                contact=contact,
-                plan=plan,
-                returned=returned,
-            )
+            return self._stopped(stop, contact=contact, plan=plan)
         return self._report(
             Phase.RETURN,
             aborted=False,
@@ -532,7 +520,11 @@ class GraspExecutor:
             T_end = SE3.from_rotation_and_translation(
                 T_press.rotation(), T_press.translation + shift
             )
-            f0 = self._force()
+            samples = []
+            for _ in range(5):  # the reference: a mean, not one reading that may be a spike
+                self._tick(press.q[-1])
+                samples.append(self._force())
+            f0 = np.mean(samples, axis=0)
 
             def guard() -> bool:
                 df = float(np.linalg.norm(self._force() - f0))
@@ -548,19 +540,7 @@ class GraspExecutor:
             self._enter(Phase.RETURN)
             self._go_back()
         except _PhaseFailure as stop:
-            self._event("abort" if stop.code == "aborted" else "failure", stop.detail)
-            phase = self._phase
-            returned = self._recover()
-            return self._report(
-                phase,
-                aborted=stop.code == "aborted",
-                outcome="aborted" if stop.code == "aborted" else "failed",
-                reason=stop.code,
-                detail=stop.detail,
-                contact=contact,
-                plan=plan.press,
-                returned=returned,
-            )
+            return self._stopped(stop, contact=contact, plan=plan.press)
         return self._report(
             Phase.RETURN,
             aborted=False,
@@ -608,6 +588,24 @@ class GraspExecutor:
     def _event(self, kind: str, detail: str = "") -> None:
         t = self.robot.time() - self._t_start
         self._events.append(ExecutionEvent(t, self._phase, kind, detail))
+
+    def _stopped(
+        self, stop: _PhaseFailure, *, contact: bool, plan: GraspPlan | None
+    ) -> ExecutionReport:
+        """After an abort or a failure: recover (hand open, arm back) and report it."""
+        phase = self._phase
+        self._event("abort" if stop.code == "aborted" else "failure", stop.detail)
+        returned = self._recover()
+        return self._report(
+            phase,
+            aborted=stop.code == "aborted",
+            outcome="aborted" if stop.code == "aborted" else "failed",
+            reason=stop.code,
+            detail=stop.detail,
+            contact=contact,
+            plan=plan,
+            returned=returned,
+        )
 
     def _report(
         self,
