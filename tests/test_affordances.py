@@ -350,12 +350,24 @@ def test_slices_wider_than_the_hand_are_skipped_but_the_rest_are_kept():
         assert abs(g.closing[1]) > 0.99
 
 
-def test_objects_wider_than_the_hand_everywhere_give_no_candidate():
-    """A 20 x 20 cm plate needs more than the hand's 12 cm opening in every slice."""
+def test_objects_wider_than_the_hand_everywhere_are_taken_by_their_rim():
+    """A 20 x 20 cm plate lying flat needs more than the hand's 12 cm opening in every slice
+    and at its top: no candidate across it, from PCA none at all; the OOBB extractor grasps
+    the strips along two opposite edges instead, closing across the edge, on the plate."""
     rng = np.random.default_rng(12)
     points, normals = sample_cuboid(rng, size=(0.2, 0.2, 0.02))
-    for cls in (OobbExtractor, PcaExtractor):
-        assert cls(CFG).extract(points, normals, 0, box=BOX, rng=rng) == []
+    assert PcaExtractor(CFG).extract(points, normals, 0, box=BOX, rng=rng) == []
+    rim = OobbExtractor(CFG).extract(points, normals, 0, box=BOX, rng=rng)
+    assert len(rim) >= 4 and {a.source for a in rim} == {"ridge"}
+    centre = points.mean(axis=0)
+    for a in rim:
+        assert a.width <= CFG.edge_width + CFG.clearance + 1e-9
+        out = np.abs((a.position - centre)[:2] @ a.closing[:2])  # across the edge
+        assert 0.1 - CFG.edge_width - 0.005 <= out <= 0.1 + 0.005, out
+        assert np.min(np.linalg.norm(points - a.position, axis=1)) < CFG.max_surface_distance
+    # Both edges, on opposite sides of the centre.
+    sides = {np.sign(round(float((a.position - centre)[:2] @ rim[0].closing[:2]), 3)) for a in rim}
+    assert sides == {-1.0, 1.0}
 
 
 def test_segments_too_small_or_too_sparse_give_nothing():

@@ -31,6 +31,8 @@ class ExtractorConfig:
         full_score_points: Segments with at least this many points get the full size score.
         ridge_band: Height of the top band of a segment too wide for the hand in every slice
             (a leaning plate, a wide canal): the band's ridge is grasped instead, m; 0 disables.
+        edge_width: When even that band is too wide (a plate lying flat), the strips this wide
+            along its two long edges are grasped, closing across the edge, m; 0 disables.
     """
 
     interval: float = 0.035
@@ -47,6 +49,7 @@ class ExtractorConfig:
     max_surface_distance: float = 0.02
     full_score_points: int = 200
     ridge_band: float = 0.02
+    edge_width: float = 0.04
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -57,7 +60,14 @@ class ExtractorConfig:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise InputError(f"ExtractorConfig.{name} must be > 0 m, got {getattr(self, name)}")
-        for name in ("end_margin", "clearance", "min_size", "push_depth", "ridge_band"):
+        for name in (
+            "end_margin",
+            "clearance",
+            "min_size",
+            "push_depth",
+            "ridge_band",
+            "edge_width",
+        ):
             if getattr(self, name) < 0:
                 raise InputError(
                     f"ExtractorConfig.{name} must be >= 0 m, got {getattr(self, name)}"

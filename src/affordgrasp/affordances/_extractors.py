@@ -150,6 +150,9 @@ def ridge_grasps(
     A plate leaning against the wall or on other objects, or a wide canal, cannot be grasped
     across its OOBB, but its highest band (``ridge_band`` below its top) often is narrow: the
     upper edge of the plate. Candidates lie along that band's long axis, closing across it.
+    When the band is as wide as the segment (a plate lying flat), candidates lie along its two
+    long edges instead, on strips ``edge_width`` wide, closing across the edge: a plate resting
+    on other objects can be taken by its rim.
     """
     if config.ridge_band <= 0 or len(points) < config.min_points:
         return []
@@ -159,23 +162,35 @@ def ridge_grasps(
         return []
     obb = oriented_bounding_box(pb)
     i0, i1 = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]
-    if obb.extent[i1] + config.clearance > config.max_opening:
-        return []
     axis = horizontal_unit(obb.R[:, i0])
     if axis is None:
         return []
-    return grasps_in_slices(
-        pb,
-        nb,
-        t_centers=_candidate_centers(pb @ axis, config),
-        axis=axis,
-        closing=left_of(axis),
-        floor_z=floor_z,
-        config=config,
-        segment=segment,
-        source="ridge",
-        n_segment_points=len(points),
-    )
+    strips = [np.ones(len(pb), dtype=bool)]
+    if obb.extent[i1] + config.clearance > config.max_opening:
+        # Too wide even at its top (a plate lying flat): its two long edges, a strip each.
+        if config.edge_width <= 0:
+            return []
+        across = (pb - obb.center) @ obb.R[:, i1]
+        half = obb.extent[i1] / 2
+        strips = [across >= half - config.edge_width, across <= -half + config.edge_width]
+    out: list[GraspAffordance] = []
+    for strip in strips:
+        if np.count_nonzero(strip) < 2 * config.min_slice_points:
+            continue
+        ps, ns = pb[strip], nb[strip]
+        out += grasps_in_slices(
+            ps,
+            ns,
+            t_centers=_candidate_centers(ps @ axis, config),
+            axis=axis,
+            closing=left_of(axis),
+            floor_z=floor_z,
+            config=config,
+            segment=segment,
+            source="ridge",
+            n_segment_points=len(points),
+        )
+    return out
 
 
 def _too_small(n_points: int, horizontal_size: float, config: ExtractorConfig) -> bool:
