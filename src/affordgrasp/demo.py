@@ -82,11 +82,17 @@ def main(argv: list[str] | None = None) -> int:
         f"{', '.join(g.objects_placed) or g.reason} | {g.duration_s:.1f} |"
         for g in result.grasps
     )
+    moved = sum(p["outcome"] == "pulled" for p in result.pulls)
+    pulls = (
+        f" {len(result.pulls)} pulls of an object away from a wall ({moved} completed)."
+        if result.pulls
+        else ""
+    )
     report = f"""# affordgrasp demo: autonomous bin clearing (seed {args.seed})
 
 Policy `{args.policy}`. Cleared **{result.objects_cleared} of {result.objects_total}** objects with
 {result.grasp_executions} grasp executions, **{rate:.0%} successful**;
-{result.sim_time_s:.0f} s simulated, {result.wall_time_s:.0f} s wall.
+{result.sim_time_s:.0f} s simulated, {result.wall_time_s:.0f} s wall.{pulls}
 {"Canceled: " + result.canceled if result.canceled else "The box was emptied."}
 
 | before | after |
