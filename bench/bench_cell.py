@@ -61,9 +61,7 @@ def build_and_speed(seed: int) -> tuple[float, dict[str, float]]:
     cell, _ = build_scene(objects, seed=rng, config=CellConfig(robot=True, sleep=False))
     build_s = time.perf_counter() - t0
     speeds = {"awake": _speed(cell, 5.0)}
-    # The cell's default (CellConfig.sleep and sleep_tolerance), switched on after the fact.
-    cell.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
-    cell.model.opt.sleep_tolerance = CellConfig().sleep_tolerance
+    cell.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP  # the default: CellConfig.sleep
     speeds["sleeping"] = _speed(cell, 5.0)
     speeds["arm moving"] = _speed(cell, 5.0, sweep=True)
     return build_s, speeds

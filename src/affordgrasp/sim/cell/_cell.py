@@ -411,7 +411,6 @@ def build_scene(
     records = cell.drop_objects(rng)
     if cell.config.sleep:
         cell.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
-        cell.model.opt.sleep_tolerance = cell.config.sleep_tolerance
     return cell, records
 
 

@@ -78,10 +78,6 @@ class CellConfig:
             as Bullet and PhysX do by default): an island at rest costs no contact or solver
             work until an awake body touches it, which wakes the whole island. Grasps are
             computed in full, and so is everything that moves. False keeps every body awake.
-        sleep_tolerance: Speed below which a body may fall asleep (MuJoCo's
-            ``opt.sleep_tolerance``), m/s. 1 cm/s, Box2D's default: contacts in a resting pile
-            jitter at up to 5-10 mm/s while the pile creeps 0.1 mm/s, which keeps MuJoCo's
-            1 mm/s from ever letting it sleep.
     """
 
     robot: bool = False
@@ -98,7 +94,6 @@ class CellConfig:
     margin: float = 0.0005
     settle: SettleConfig = field(default_factory=SettleConfig)
     sleep: bool = True
-    sleep_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
         if not isinstance(self.source_box, BoxSpec) or not isinstance(self.target_box, BoxSpec):
@@ -111,8 +106,6 @@ class CellConfig:
             raise InputError(f"cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
         if not (np.isfinite(self.impratio) and self.impratio >= 1):
             raise InputError(f"impratio must be >= 1, got {self.impratio}")
-        if not (np.isfinite(self.sleep_tolerance) and self.sleep_tolerance > 0):
-            raise InputError(f"sleep_tolerance must be > 0 m/s, got {self.sleep_tolerance}")
         if not 0 <= self.margin <= 0.01:
             raise InputError(f"margin must be 0-10 mm, got {self.margin} m")
         if not 10 <= self.head_camera_fovy_deg <= 120:
