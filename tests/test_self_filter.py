@@ -68,6 +68,12 @@ def test_the_pixel_preselection_drops_exactly_the_same_points() -> None:
     spheres = np.column_stack([T.apply(spheres_camera[:, :3]), spheres_camera[:, 3]])
     full = self_filter(cloud, T, spheres)
     fast = self_filter(cloud, T, spheres, intrinsics=K)
+    # The footprint path itself ran (it falls back to the full test only on unusable pixels).
+    from affordgrasp.perception._self_filter import _inside_by_pixels
+
+    centres = T.inverse().apply(spheres[:, :3])
+    inside = _inside_by_pixels(cloud.points, pixels, centres, spheres[:, 3], K)
+    assert inside is not None and int(inside.sum()) == len(cloud) - len(full)
     assert len(full) < len(cloud) - 1000
     assert np.array_equal(full.points, fast.points)
     assert full.pixels is not None and fast.pixels is not None

@@ -368,12 +368,22 @@ def test_a_still_scene_is_not_rendered_twice_but_a_moved_one_is(empty_cell: Cell
     cell = Cell([_cube()])
     cell.drop_objects(np.random.default_rng(0))
     cam = RGBDCamera(cell.model, cell.camera, noise=DepthNoise())
+    renders = []
+    real_render = cam._render  # count the real renders behind the cache
+
+    def counting(data: object) -> tuple[np.ndarray, np.ndarray]:
+        renders.append(1)
+        return real_render(data)  # type: ignore[arg-type]
+
+    cam._render = counting  # type: ignore[method-assign]
     rng = np.random.default_rng(1)
     a, b = cam.capture(cell.data, rng), cam.capture(cell.data, rng)
+    assert len(renders) == 1
     assert np.array_equal(a.rgb, b.rgb) and not np.array_equal(a.depth, b.depth)
     clean = cam.render(cell.data)[1]
     adr = cell.model.jnt_qposadr[cell.model.body(body_name(cell.objects[0])).jntadr[0]]
     cell.data.qpos[adr : adr + 2] += 0.1  # test set-up: move the cube 14 cm
     cell.step(1)
     moved = cam.render(cell.data)[1]
+    assert len(renders) == 2
     assert np.count_nonzero(np.abs(moved - clean) > 0.01) > 500
