@@ -28,6 +28,8 @@ from affordgrasp.execution import (  # noqa: E402
     ExecutorConfig,
     GraspExecutor,
     Phase,
+    SeenObstacles,
+    held_extent,
     label_affordances,
 )
 from affordgrasp.geometry import SE3, quaternion_from_matrix  # noqa: E402
@@ -205,9 +207,25 @@ def test_pick_and_place_from_the_pipeline_puts_the_pipe_in_the_target_box(world:
     best = max(feasible, key=lambda a: a.score)
     arm = best.labels["arm"]  # type: ignore[index]
     phases: list[Phase] = []
+    hang: list[float] = []  # ground truth: the pipe's lowest point under the TCP, transport on
+
+    def on_phase(phase: Phase) -> None:
+        phases.append(phase)
+        if phase == Phase.TRANSPORT:
+            tcp_z = robot.tcp_pose(arm).translation[2]
+            hang.append(tcp_z - _lowest_point(cell, world.pipe_geoms))
+
     q_initial = robot.arm_joint_positions(arm)
     wall0 = time.perf_counter()
-    report = world.executor.execute(best, arm, target_box=cell.target_box, on_phase=phases.append)
+    seg = result.segmentation
+    assert seg is not None
+    report = world.executor.execute(
+        best,
+        arm,
+        target_box=cell.target_box,
+        on_phase=on_phase,
+        obstacles=SeenObstacles(seg.cloud.points, seg.labels),
+    )
     wall = time.perf_counter() - wall0
     print(f"\npick-and-place: {report.duration_s:.2f} s simulated, {wall:.2f} s wall")
     assert report.placed and report.reason is None, report.detail
@@ -228,6 +246,43 @@ def test_pick_and_place_from_the_pipeline_puts_the_pipe_in_the_target_box(world:
     assert robot.hand_closure(arm) < 0.1
     assert 8.0 < report.duration_s < 20.0
     assert cell.warnings() == {}
+    # The camera's look after the lift measured how far the pipe hangs below the hand.
+    assert report.held_reach is not None, [e for e in report.events if e.kind == "held"]
+    assert report.held_reach[0] == pytest.approx(hang[0], abs=0.015)
+
+
+def _lowest_point(cell: Cell, geoms: np.ndarray) -> float:
+    """Ground truth: the lowest corner of the (box) collision geoms flagged in ``geoms``, m."""
+    m, d = cell.model, cell.data
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    low = np.inf
+    for g in np.flatnonzero(geoms):
+        corners = d.geom_xpos[g] + (signs * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
+        low = min(low, float(corners[:, 2].min()))
+    return low
+
+
+def test_held_extent_measures_what_hangs_below_the_hand_and_refuses_what_it_cannot_see() -> None:
+    """A rod hanging 0.2 m below the TCP and a plate sticking 0.15 m out sideways are measured;
+    points at the rim (the object may go on below it), a few stray points and the pile below
+    the rim are not taken for the held object."""
+    tcp = np.array([0.6, 0.1, 1.3])
+    rim = 1.02
+    rng = np.random.default_rng(0)
+    rod = tcp + np.c_[rng.normal(0, 0.01, (300, 2)), -rng.uniform(0.02, 0.2, 300)]
+    pile = np.c_[rng.uniform(0.4, 0.8, (500, 2)), rng.uniform(0.8, rim, 500)]
+    below, beside = held_extent(np.vstack([rod, pile]), tcp, rim_z=rim)  # type: ignore[misc]
+    assert below == pytest.approx(0.2, abs=0.005)
+    assert beside == pytest.approx(0.03, abs=0.015)
+    plate = tcp + np.c_[rng.uniform(0, 0.15, 300), rng.uniform(-0.05, 0.05, 300), np.zeros(300)]
+    below, beside = held_extent(plate, tcp, rim_z=rim)  # type: ignore[misc]
+    assert below == pytest.approx(0.0, abs=1e-9)
+    assert beside == pytest.approx(np.hypot(0.15, 0.05), abs=0.01)
+    long_rod = tcp + np.c_[np.zeros((300, 2)), -np.linspace(0.0, tcp[2] - rim - 0.012, 300)]
+    assert held_extent(long_rod, tcp, rim_z=rim) is None
+    assert held_extent(rod[:10], tcp, rim_z=rim) is None
+    far = rod + np.array([0.5, 0.0, 0.0])
+    assert held_extent(far, tcp, rim_z=rim) is None
 
 
 @dataclass

@@ -18,6 +18,7 @@ if TYPE_CHECKING:
         ExecutorConfig,
         GraspExecutor,
         Phase,
+        held_extent,
         placing_demonstration,
     )
     from affordgrasp.execution._feasibility import (
@@ -56,6 +57,7 @@ __all__ = [
     "can_place",
     "find_place_pose",
     "grasp_variants",
+    "held_extent",
     "label_affordances",
     "placing_demonstration",
     "plan_grasp",
@@ -88,6 +90,7 @@ _LAZY = {
     "ExecutorConfig": "_executor",
     "GraspExecutor": "_executor",
     "Phase": "_executor",
+    "held_extent": "_executor",
     "placing_demonstration": "_executor",
 }
 

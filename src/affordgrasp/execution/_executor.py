@@ -56,6 +56,7 @@ from affordgrasp.execution._feasibility import (
 from affordgrasp.execution._kinematics import ArmKinematics, rotation_angle
 from affordgrasp.execution._vmp import VMP
 from affordgrasp.geometry import SE3, BoxSpec
+from affordgrasp.perception import self_filter
 from affordgrasp.robot import Arm, Robot
 
 
@@ -132,8 +133,13 @@ class ExecutorConfig:
             object met a wall or another object.
         max_hang: Cap on how far a held object may reach below the hand, m. While the hand is
             closed the safe heights, the transport's via-point and the release height grow by
-            the object's reach: its seen points' largest distance from the grasp centre (an
-            object held at one end can swing down by its whole length).
+            the object's reach: until the lift, its seen points' largest distance from the
+            grasp centre (an object held at one end can swing down by its whole length).
+        look_after_lift: After the lift, measure how far the held object really reaches below
+            and beside the hand from one camera frame (its points above the source box's rim,
+            near the hand, the robot's own body filtered out), as a person glances at what
+            they hold before carrying it. An object seen reaching down to the rim may reach
+            further: the estimate from before the grasp stays then.
         release_time: Time the hand takes to open, and the wait after it.
         joint_tolerance: A move has arrived when every joint is this close to its target, rad.
         path_tolerance: Once the hand has closed (or while recovering), planned paths may
@@ -168,6 +174,7 @@ class ExecutorConfig:
     place_height: float = 0.08
     via_clearance: float = 0.05
     max_hang: float = 0.35
+    look_after_lift: bool = True
     press_depth: float = 0.015
     drag_speed: float = 0.05
     drag_force: float = 80.0
@@ -276,6 +283,8 @@ class ExecutionReport:
         contact: The approach stopped on contact (else at its end).
         T_robot_tcp_grasp: The TCP pose the grasp was executed with (None if unplanned).
         returned: The arm is back at its initial joint positions (within tolerance).
+        held_reach: How far the held object reached below and beside the TCP as the camera
+            saw it after the lift, m (``look_after_lift``); None when not measured.
     """
 
     phase_reached: Phase
@@ -289,6 +298,7 @@ class ExecutionReport:
     contact: bool = False
     T_robot_tcp_grasp: SE3 | None = None
     returned: bool = True
+    held_reach: tuple[float, float] | None = None
 
     @property
     def placed(self) -> bool:
@@ -344,6 +354,50 @@ _HELD_MARGIN = 0.02
 # Share of the lift's duration after which it is guarded against collisions (the reading then
 # is the reference: the object's weight is taken by then).
 _LIFT_GUARD_DELAY = 0.4
+
+
+# How far from the TCP a lifted object's points are looked for (``held_extent``), m: beyond
+# ``max_hang`` by a little, short of the robot's torso behind the box.
+_HELD_RADIUS = 0.4
+
+
+def held_extent(
+    points_robot: NDArray[np.float64],
+    tcp: NDArray[np.float64],
+    *,
+    rim_z: float,
+    radius: float = _HELD_RADIUS,
+    min_points: int = 20,
+) -> tuple[float, float] | None:
+    """How far a lifted object reaches below and beside the hand, from a frame's points.
+
+    The object's points are those within ``radius`` of the TCP and more than 1 cm above the
+    rim of the box it was lifted from (the pile and the box stay below; the robot's own body
+    is filtered out beforehand).
+
+    Args:
+        points_robot: (N, 3) points of one frame, robot frame, m, the robot's body removed.
+        tcp: (3,) TCP position, robot frame, m.
+        rim_z: Height of the rim of the box below the hand, m.
+        radius: Largest distance from the TCP at which points count as the held object, m.
+        min_points: Fewer points than this near the hand: nothing is measured.
+
+    Returns:
+        (below, beside): the lowest point's depth under the TCP and the largest horizontal
+        distance of a point from it, m; None when fewer than ``min_points`` points are seen
+        or the object reaches down to the rim, where the rest of it is hidden.
+    """
+    pts = np.asarray(points_robot, dtype=np.float64).reshape(-1, 3)
+    tcp = np.asarray(tcp, dtype=np.float64)
+    cut = rim_z + 0.01
+    near = pts[(pts[:, 2] > cut) & (np.linalg.norm(pts - tcp, axis=1) < radius)]
+    if len(near) < min_points:
+        return None
+    lowest = float(near[:, 2].min())
+    if lowest < cut + 0.015:
+        return None
+    beside = float(np.max(np.linalg.norm(near[:, :2] - tcp[:2], axis=1)))
+    return max(0.0, float(tcp[2]) - lowest), beside
 
 
 def placing_demonstration(n: int = 200) -> NDArray[np.float64]:
@@ -421,7 +475,7 @@ class GraspExecutor:
         plan: GraspPlan | None = None
         try:
             self._enter(Phase.PRE_POSE)
-            self._hang = self._held_reach(affordance, obstacles)
+            self._hang = self._hang_side = self._held_reach(affordance, obstacles)
             plan = self._plan(affordance, obstacles, target_box)
             self._pre_pose(plan)
             self._enter(Phase.APPROACH)
@@ -438,6 +492,8 @@ class GraspExecutor:
                     "missed", f"the hand is empty after the lift (closure {closure:.3f})"
                 )
             self._event("lifted", f"closure {closure:.3f}")
+            if c.look_after_lift:
+                self._measure_held(affordance, obstacles)
             self._enter(Phase.TRANSPORT)
             self._transport(target_box)
             self._enter(Phase.RELEASE)
@@ -570,6 +626,8 @@ class GraspExecutor:
         self._recovering = False
         self._hand_closed = False
         self._hang = 0.0
+        self._hang_side = 0.0
+        self._held_seen: tuple[float, float] | None = None
         self._t_start = self.robot.time()
         self._phase_deadline = np.inf
         self._q_initial = self.robot.arm_joint_positions(arm)
@@ -631,6 +689,7 @@ class GraspExecutor:
             contact=contact,
             T_robot_tcp_grasp=None if plan is None else plan.T_robot_tcp_grasp,
             returned=returned,
+            held_reach=self._held_seen,
         )
 
     # --- control ticks --------------------------------------------------------------------------
@@ -809,6 +868,39 @@ class GraspExecutor:
             return 0.0
         reach = float(np.max(np.linalg.norm(own - affordance.position, axis=1)))
         return min(reach, self.config.max_hang)
+
+    def _measure_held(self, affordance: GraspAffordance, obstacles: SeenObstacles | None) -> None:
+        """Set how far the held object reaches below (``_hang``) and beside (``_hang_side``)
+        the TCP from one camera frame taken with the object lifted (``look_after_lift``)."""
+        p = self.kinematics.fk(self._arm, self._q()).translation
+        box = self._box_under(p)
+        if box is None:
+            return
+        frame = self.robot.capture()
+        spheres = self.kinematics.body_spheres(
+            {a: self.robot.arm_joint_positions(a) for a in self.robot.arms}
+        )
+        cloud = self_filter(
+            frame.cloud_camera, frame.T_robot_camera, spheres, intrinsics=frame.intrinsics
+        )
+        held = held_extent(
+            frame.T_robot_camera.apply(cloud.points), p, rim_z=box.top_z, radius=_HELD_RADIUS
+        )
+        if held is None:
+            self._event("held", "the held object is not seen clear of the rim; kept the estimate")
+            return
+        self._held_seen = held
+        down, side = held
+        # What the camera saw of the object before the grasp still hangs at least as far.
+        if obstacles is not None and obstacles.labels is not None and affordance.segment >= 0:
+            own = obstacles.points[obstacles.labels == affordance.segment]
+            if len(own):
+                down = max(down, float(affordance.position[2] - own[:, 2].min()))
+        self._hang = min(down + _HELD_MARGIN, self.config.max_hang)
+        self._hang_side = min(side + _HELD_MARGIN, self.config.max_hang)
+        self._event(
+            "held", f"the held object reaches {down:.3f} m below and {side:.3f} m beside the hand"
+        )
 
     def _ik_path(
         self,
@@ -1155,7 +1247,7 @@ class GraspExecutor:
         joint planner's collision model knows the hand, not what it holds. None when clear."""
         if not self._hand_closed or self._hang <= 0.0:
             return None
-        reach = self._hang + self.kinematics.config.wall + _HELD_MARGIN
+        reach = self._hang_side + self.kinematics.config.wall + _HELD_MARGIN
         for q in q_path:
             p = self.kinematics.fk(self._arm, q).translation
             for name, box in self.kinematics.boxes.items():
