@@ -88,7 +88,7 @@ class CellConfig:
     head_camera_pos: tuple[float, float, float] = (0.205, 0.0, 1.73)
     head_camera_pitch_deg: float = 60.0
     head_camera_fovy_deg: float = 58.0
-    timestep: float = 0.002
+    timestep: float = 0.0025
     cone: Literal["pyramidal", "elliptic"] = "elliptic"
     impratio: float = 10.0
     margin: float = 0.0005

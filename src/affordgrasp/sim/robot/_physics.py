@@ -21,7 +21,7 @@ class PhysicsOptions:
         iterations: Main solver iterations.
     """
 
-    timestep: float = 0.002
+    timestep: float = 0.0025
     integrator: str = "implicitfast"
     cone: str = "elliptic"
     impratio: float = 10.0
