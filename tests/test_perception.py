@@ -277,7 +277,7 @@ def test_configs_are_keyword_only_and_their_repr_shows_every_value() -> None:
     """Configs take keywords only, and repr lists each field with its value."""
     with pytest.raises(TypeError):
         PreprocessConfig(0.004)  # type: ignore[misc]
-    assert "voxel_size=0.004" in repr(PreprocessConfig())
+    assert "voxel_size=0.006" in repr(PreprocessConfig(voxel_size=0.006))
     assert "smoothness_deg=12.5" in repr(SegmentationConfig(smoothness_deg=12.5))
 
 

@@ -6,8 +6,9 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from affordgrasp.perception import _kernels
 
 
 @dataclass(frozen=True)
@@ -31,7 +32,25 @@ class RadiusGraph:
 
     @classmethod
     def build(cls, points: NDArray[np.floating], radius: float) -> RadiusGraph:
-        """All pairs of ``points`` (N, 3) within ``radius`` m."""
+        """All pairs of ``points`` (N, 3) within ``radius`` m.
+
+        A grid of ``radius`` cells finds them (compiled); a cloud too wide for that grid goes
+        through a kd-tree. Both give the same pairs.
+        """
+        n = len(points)
+        if n < 2:
+            empty = np.zeros(0, dtype=np.intp)
+            return cls(n, float(radius), empty, empty)
+        p = np.ascontiguousarray(points, dtype=np.float64)
+        shape = _kernels.grid_shape(p, radius)
+        if float(shape[0]) * shape[1] * shape[2] <= _kernels.MAX_GRID_CELLS:
+            i, j = _kernels.radius_pairs(p, float(radius), shape)
+            return cls(n, float(radius), i.astype(np.intp), j.astype(np.intp))
+        return cls.build_kdtree(p, radius)
+
+    @classmethod
+    def build_kdtree(cls, points: NDArray[np.floating], radius: float) -> RadiusGraph:
+        """:meth:`build` through SciPy's kd-tree, for any extent."""
         n = len(points)
         if n < 2:
             empty = np.zeros(0, dtype=np.intp)
@@ -88,14 +107,13 @@ class RadiusGraph:
         With more than one ring, points are weighted by the number of paths that reach them,
         which gives a smooth kernel of radius about ``rings * radius``.
         """
-        A = self.adjacency()
-        At = A.T  # the same arrays read as CSC: no conversion
-        out = values
-        for _ in range(rings):
-            out = out + A @ out + At @ out
+        v = np.ascontiguousarray(values, dtype=np.float64)
+        out: NDArray[np.float64] = _kernels.ring_sums(v, self.i, self.j, int(rings))
         return out
 
     def components(self, edges: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:
-        """(N,) connected-component label of each point over all (or the given) edges."""
-        _, lab = connected_components(self.adjacency(edges), directed=False)
-        return lab.astype(np.int64)
+        """(N,) connected-component label of each point over all (or the given) edges,
+        numbered in the order of each component's first point."""
+        use = np.ones(len(self.i), dtype=bool) if edges is None else np.asarray(edges, bool)
+        lab: NDArray[np.int64] = _kernels.components(self.n, self.i, self.j, use)
+        return lab

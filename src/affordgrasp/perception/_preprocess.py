@@ -9,6 +9,7 @@ from scipy.spatial import cKDTree
 from affordgrasp.errors import BoxEmptyError, EmptyCloudError, InputError
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.io import PointCloud
+from affordgrasp.perception import _kernels
 from affordgrasp.perception._graph import RadiusGraph
 
 
@@ -71,8 +72,8 @@ def crop_to_box(
 ) -> PointCloud:
     """The points inside the box's inner volume, without walls and floor, in the robot frame.
 
-    Only the box-frame height is computed for every input point; the rest of the transform is
-    applied to the few points that survive it (floor and table are most of a frame).
+    One compiled pass over the frame tests each point in the box frame (its height first);
+    only the few that survive (floor and table are most of a frame) go into the robot frame.
 
     Args:
         cloud_camera: Cloud in the camera frame (OpenCV axes), m; may hold NaN, inf or zero-depth
@@ -98,24 +99,18 @@ def crop_to_box(
     A = (R_robot_box.T @ R_robot_camera).astype(np.float32)
     b = R_robot_box.T @ (t_robot_camera - np.asarray(box.center))
     half = np.asarray(box.size) / 2
-    # A NaN or infinite coordinate makes the height NaN or infinite, which fails both tests.
-    with np.errstate(invalid="ignore", over="ignore"):
-        z_box = _matmul_rows(pts, A[2])
-    z_lo = np.float32(-half[2] + config.floor_margin - b[2])
-    z_hi = np.float32(half[2] + config.above_rim - b[2])
-    idx = np.flatnonzero((z_box > z_lo) & (z_box < z_hi))
+    lim = np.array(
+        [
+            half[0] - config.wall_margin,
+            half[1] - config.wall_margin,
+            -half[2] + config.floor_margin,
+            half[2] + config.above_rim,
+        ],
+        dtype=np.float32,
+    )
+    p32 = np.ascontiguousarray(pts, dtype=np.float32)
+    idx = _kernels.box_crop(p32, A, b.astype(np.float32), lim)
     sub = np.take(pts, idx, axis=0)
-    x_lim = np.float32(half[0] - config.wall_margin)
-    y_lim = np.float32(half[1] - config.wall_margin)
-    with np.errstate(invalid="ignore", over="ignore"):
-        x_box = _matmul_rows(sub, A[0]) + np.float32(b[0])
-        y_box = _matmul_rows(sub, A[1]) + np.float32(b[1])
-        keep = (np.abs(x_box) <= x_lim) & (np.abs(y_box) <= y_lim) & (sub[:, 2] > 0)
-    idx = idx[keep]
-    sub = np.take(pts, idx, axis=0)
-    finite = np.isfinite(sub).all(axis=1)
-    if not finite.all():
-        idx, sub = idx[finite], sub[finite]
     if len(idx) == 0:
         if not np.any(np.isfinite(pts).all(axis=1) & (pts[:, 2] > 0)):
             raise EmptyCloudError(

@@ -7,6 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from affordgrasp.errors import InputError
 from affordgrasp.io import PointCloud
+from affordgrasp.perception import _kernels
 from affordgrasp.perception._graph import RadiusGraph
 from affordgrasp.perception._types import Segmentation
 
@@ -200,41 +201,6 @@ def _first_per_group(group: NDArray[np.intp], score: NDArray[np.float64]) -> NDA
     return out
 
 
-def _merge_small_regions(
-    labels: NDArray[np.int64], graph: RadiusGraph, min_size: int
-) -> NDArray[np.int64]:
-    """Regions below ``min_size`` join the big neighbour region they share most pairs with;
-    small regions with no big neighbour become -1."""
-    lab = labels.copy()
-    if not len(lab) or lab.max() < 0:
-        return lab
-    m = int(lab.max()) + 1
-    small_label = np.bincount(lab[lab >= 0], minlength=m) < min_size
-    small = (lab >= 0) & small_label[np.maximum(lab, 0)]
-    # Merging only grows big regions, so only pairs that start in a small region ever matter.
-    from_i, from_j = small[graph.i], small[graph.j]
-    src = np.concatenate([graph.i[from_i], graph.j[from_j]])
-    dst = np.concatenate([graph.j[from_i], graph.i[from_j]])
-    for _ in range(3):  # a small region beside another small one may reach a big one later
-        ls, ld = lab[src], lab[dst]
-        cand = small_label[ls] & (ld >= 0) & ~small_label[np.maximum(ld, 0)]
-        if not cand.any():
-            break
-        up, n_edges = np.unique(ls[cand] * m + ld[cand], return_counts=True)  # grouped by source
-        source = up // m
-        start = np.flatnonzero(np.r_[True, source[1:] != source[:-1]])
-        group_max = np.maximum.reduceat(n_edges, start)
-        is_max = np.flatnonzero(n_edges == np.repeat(group_max, np.diff(np.r_[start, len(up)])))
-        best = is_max[np.r_[True, source[is_max][1:] != source[is_max][:-1]]]
-        mapping = np.arange(m)
-        mapping[source[best]] = up[best] % m
-        lab = np.where(lab >= 0, mapping[np.maximum(lab, 0)], -1)
-        small_label[source[best]] = False  # those labels are gone
-    counts = np.bincount(lab[lab >= 0], minlength=m)
-    lab[(lab >= 0) & (counts[np.maximum(lab, 0)] < min_size)] = -1
-    return lab
-
-
 def _relabel_by_size(labels: NDArray[np.int64], min_size: int) -> NDArray[np.int32]:
     """Labels 0..K-1 ordered by decreasing size; groups below ``min_size`` and -1 become -1."""
     out = np.full(len(labels), -1, dtype=np.int32)
@@ -292,7 +258,7 @@ def _segment(
         best = _first_per_group(leaf, dot[link])
         region[leaf[best]] = region[root[best]]
     region[~in_cluster] = -1
-    region = _merge_small_regions(region, graph, cfg.min_region_size)
+    region = _kernels.merge_small_regions(region, graph.i, graph.j, cfg.min_region_size)
     labels = _relabel_by_size(region, cfg.min_segment_size)
     return Segmentation(
         cloud_robot, labels, normals.astype(np.float32), curvature.astype(np.float32), cam
