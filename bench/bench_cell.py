@@ -1,7 +1,8 @@
 """The simulated work cell against its targets, measured in one run on this machine.
 
 - build and settle a 6-object scene with ARMAR-6: target < 10 s (one core);
-- physics speed with the robot and 6 objects in contact: target >= 20x real time. Three
+- physics speed with the robot and 6 objects in contact: target >= 20x real time (best of
+  three runs of 5 s simulated per workload). Three
   workloads per scene: the pile at rest with every body awake (each contact solved every
   step), the cell's default (island sleeping after settling) with the pile at rest, and the
   default while the right arm sweeps to and fro above the box;
@@ -35,22 +36,27 @@ from affordgrasp.sim.robot import ArmarLayout
 WORKLOADS = ("awake", "sleeping", "arm moving")
 
 
-def _speed(cell: Cell, seconds: float, *, sweep: bool = False) -> float:
-    """Simulated seconds per wall-clock second over ``seconds`` of robot time."""
+def _speed(cell: Cell, seconds: float, *, sweep: bool = False, repeats: int = 3) -> float:
+    """Simulated seconds per wall-clock second over ``seconds`` of robot time: the best of
+    ``repeats`` runs, as ``timeit`` reports (the machines are shared; a slower run measures
+    the neighbours, not the physics)."""
     m, d = cell.model, cell.data
     layout = ArmarLayout(prefix=ROBOT_PREFIX)
     act = [m.actuator(a).id for a in layout.arm_actuators("right")]
     home = d.ctrl[act].copy()
     dt = m.opt.timestep
     n = round(seconds / dt)
-    t0 = time.perf_counter()
-    for k in range(0, n, 10):
-        if sweep:  # shoulder and elbow swing 0.3 rad at 0.5 Hz: the arm passes over the box
-            phase = np.sin(2 * np.pi * 0.5 * k * dt)
-            d.ctrl[act[0]] = home[0] + 0.3 * phase
-            d.ctrl[act[3]] = home[3] + 0.3 * phase
-        cell.step(10)
-    return n * dt / (time.perf_counter() - t0)
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(0, n, 10):
+            if sweep:  # shoulder and elbow swing 0.3 rad at 0.5 Hz: the arm passes over the box
+                phase = np.sin(2 * np.pi * 0.5 * k * dt)
+                d.ctrl[act[0]] = home[0] + 0.3 * phase
+                d.ctrl[act[3]] = home[3] + 0.3 * phase
+            cell.step(10)
+        best = max(best, n * dt / (time.perf_counter() - t0))
+    return best
 
 
 def build_and_speed(seed: int) -> tuple[float, dict[str, float]]:
