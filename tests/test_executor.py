@@ -30,9 +30,11 @@ from affordgrasp.execution import (  # noqa: E402
     Phase,
     SeenObstacles,
     held_extent,
+    held_points,
     label_affordances,
+    wall_crossing,
 )
-from affordgrasp.geometry import SE3, quaternion_from_matrix  # noqa: E402
+from affordgrasp.geometry import SE3, BoxSpec, quaternion_from_matrix  # noqa: E402
 from affordgrasp.io import SceneSpec  # noqa: E402
 from affordgrasp.pipeline import Pipeline  # noqa: E402
 from affordgrasp.sim.cell import Cell, CellConfig  # noqa: E402
@@ -468,3 +470,40 @@ def test_a_pipe_against_a_wall_is_pulled_away_from_it(world: World) -> None:
     assert in_box and after[1] - before[1] > 0.02, after - before
     assert robot.hand_closure(ARM) < 0.1
     assert np.max(np.abs(robot.arm_joint_positions(ARM) - q0)) < 0.02
+
+
+def test_held_points_are_the_object_seen_clear_of_the_rim() -> None:
+    """held_points keeps the lifted object's points (near the hand, above the rim) and refuses
+    an object seen reaching down to the rim."""
+    tcp = np.array([0.6, 0.1, 1.3])
+    rng = np.random.default_rng(5)
+    rod = tcp + np.c_[rng.normal(0, 0.01, (300, 2)), -rng.uniform(0.02, 0.2, 300)]
+    pile = np.c_[rng.uniform(0.4, 0.8, (500, 2)), rng.uniform(0.8, 1.02, 500)]
+    got = held_points(np.vstack([pile, rod]), tcp, rim_z=1.02)
+    assert got is not None and len(got) == len(rod)
+    assert held_points(np.vstack([pile, rod - np.array([0, 0, 0.08])]), tcp, rim_z=1.02) is None
+
+
+def test_wall_crossing_flags_points_in_a_wall_and_nowhere_else() -> None:
+    """Points inside the box's inner volume, above its rim or beside it over the table are
+    free; points in a side wall's slab below the rim (or within the margin of it) are not."""
+    box = BoxSpec(center=(0.66, 0.0, 0.91), size=(0.56, 0.76, 0.22))
+    wall, margin = 0.01, 0.02
+    half = np.array(box.size) / 2
+    c = np.array(box.center)
+    offsets = np.array(
+        [
+            [0.0, 0.0, 0.0],  # inside
+            [half[0] - 0.05, 0.0, 0.05],  # inside, 5 cm from the far wall
+            [half[0] + wall / 2, 0.0, 0.0],  # in the far wall
+            [0.0, -half[1] - 0.005, 0.1],  # in the right wall, just below the rim
+            [half[0] - 0.01, 0.0, 0.0],  # 1 cm from the wall: within the margin
+            [half[0] + wall / 2, 0.0, half[2] + 0.03],  # over the wall, 3 cm above the rim
+            [half[0] + wall + 0.04, 0.0, -0.05],  # beside the box, over the table
+        ]
+    )
+    points = c + offsets
+    np.testing.assert_array_equal(
+        wall_crossing(box, points, wall=wall, margin=margin),
+        [False, False, True, True, True, False, False],
+    )

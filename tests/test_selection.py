@@ -63,6 +63,35 @@ def test_every_policy_skips_a_spot_that_just_failed() -> None:
         assert get_policy(name).select([only], SelectionContext(BOX)) is only, name
 
 
+def _seg(points: np.ndarray) -> Segmentation:
+    pts = points.astype(np.float32)
+    return Segmentation(
+        PointCloud(pts, frame="robot"), np.zeros(len(pts), np.int32),
+        np.tile(np.float32([0, 0, 1]), (len(pts), 1)), np.zeros(len(pts), np.float32),
+        np.array([0.1, 0.0, 1.7]),
+    )  # fmt: skip
+
+
+def test_a_failed_spot_counts_until_the_camera_sees_it_changed() -> None:
+    """A pipe top seen again with fresh sensor noise is the same spot: the clearance policy
+    skips it. Once the failed grasp has pushed the pipe 2 cm sideways, or it is gone, the spot
+    has changed and the policy may try there again; the paper's heuristic skips it anyway."""
+    rng = np.random.default_rng(2)
+    top = rng.uniform([0.60, -0.06, 0.895], [0.64, 0.06, 0.90], (300, 3))
+    retry = grasp(0.62, 0.0, 0.90)
+    memory = FailureMemory()
+    memory.record(grasp(0.62, 0.01, 0.90).T_robot_grasp, "missed", seen_points=top)
+    same = top + rng.normal(0.0, 0.0015, top.shape)
+    assert not memory.failures[0].spot_changed(same)
+    assert ClearanceAware().select([retry], SelectionContext(BOX, memory, _seg(same))) is None
+    moved = top + np.array([0.02, 0.0, 0.0])
+    assert memory.failures[0].spot_changed(moved)
+    assert memory.failures[0].spot_changed(np.zeros((0, 3)))
+    context = SelectionContext(BOX, memory, _seg(moved))
+    assert ClearanceAware().select([retry], context) is retry
+    assert HighestFirst().select([retry], context) is None
+
+
 def test_no_policy_chooses_when_nothing_is_executable() -> None:
     """Only red (unreachable or colliding) affordances: every policy returns None."""
     reds = [grasp(0.6, 0, 0.9, ok=False), grasp(0.7, 0, 0.88, ok=False)]

@@ -19,7 +19,9 @@ if TYPE_CHECKING:
         GraspExecutor,
         Phase,
         held_extent,
+        held_points,
         placing_demonstration,
+        wall_crossing,
     )
     from affordgrasp.execution._feasibility import (
         DEFAULT_TILTS_DEG,
@@ -58,11 +60,13 @@ __all__ = [
     "find_place_pose",
     "grasp_variants",
     "held_extent",
+    "held_points",
     "label_affordances",
     "placing_demonstration",
     "plan_grasp",
     "plan_pull",
     "prepose_of",
+    "wall_crossing",
 ]
 
 _LAZY = {
@@ -91,6 +95,8 @@ _LAZY = {
     "GraspExecutor": "_executor",
     "Phase": "_executor",
     "held_extent": "_executor",
+    "held_points": "_executor",
+    "wall_crossing": "_executor",
     "placing_demonstration": "_executor",
 }
 

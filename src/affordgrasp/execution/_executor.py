@@ -356,20 +356,24 @@ _HELD_MARGIN = 0.02
 _LIFT_GUARD_DELAY = 0.4
 
 
+# At most this many of the held object's seen points are carried along a path check.
+_HELD_SAMPLES = 200
+
 # How far from the TCP a lifted object's points are looked for (``held_extent``), m: beyond
 # ``max_hang`` by a little, short of the robot's torso behind the box.
 _HELD_RADIUS = 0.4
 
 
-def held_extent(
+def held_points(
     points_robot: NDArray[np.float64],
     tcp: NDArray[np.float64],
     *,
     rim_z: float,
     radius: float = _HELD_RADIUS,
     min_points: int = 20,
-) -> tuple[float, float] | None:
-    """How far a lifted object reaches below and beside the hand, from a frame's points.
+) -> NDArray[np.float64] | None:
+    """The points of a lifted object in one frame, robot frame, m, or None when not all of it
+    can be seen.
 
     The object's points are those within ``radius`` of the TCP and more than 1 cm above the
     rim of the box it was lifted from (the pile and the box stay below; the robot's own body
@@ -383,21 +387,54 @@ def held_extent(
         min_points: Fewer points than this near the hand: nothing is measured.
 
     Returns:
-        (below, beside): the lowest point's depth under the TCP and the largest horizontal
-        distance of a point from it, m; None when fewer than ``min_points`` points are seen
-        or the object reaches down to the rim, where the rest of it is hidden.
+        (M, 3) points; None when fewer than ``min_points`` are seen or the object reaches down
+        to the rim, where the rest of it is hidden.
     """
     pts = np.asarray(points_robot, dtype=np.float64).reshape(-1, 3)
     tcp = np.asarray(tcp, dtype=np.float64)
     cut = rim_z + 0.01
     near = pts[(pts[:, 2] > cut) & (np.linalg.norm(pts - tcp, axis=1) < radius)]
-    if len(near) < min_points:
+    if len(near) < min_points or float(near[:, 2].min()) < cut + 0.015:
         return None
-    lowest = float(near[:, 2].min())
-    if lowest < cut + 0.015:
+    return near
+
+
+def held_extent(
+    points_robot: NDArray[np.float64],
+    tcp: NDArray[np.float64],
+    *,
+    rim_z: float,
+    radius: float = _HELD_RADIUS,
+    min_points: int = 20,
+) -> tuple[float, float] | None:
+    """How far a lifted object reaches below and beside the hand, from a frame's points
+    (:func:`held_points`, same arguments).
+
+    Returns:
+        (below, beside): the lowest point's depth under the TCP and the largest horizontal
+        distance of a point from it, m; None when :func:`held_points` sees no object.
+    """
+    near = held_points(points_robot, tcp, rim_z=rim_z, radius=radius, min_points=min_points)
+    if near is None:
         return None
+    tcp = np.asarray(tcp, dtype=np.float64)
     beside = float(np.max(np.linalg.norm(near[:, :2] - tcp[:2], axis=1)))
-    return max(0.0, float(tcp[2]) - lowest), beside
+    return max(0.0, float(tcp[2] - near[:, 2].min())), beside
+
+
+def wall_crossing(
+    box: BoxSpec, points_robot: NDArray[np.float64], *, wall: float, margin: float
+) -> NDArray[np.bool_]:
+    """(N,) points that would be in or within ``margin`` of one of ``box``'s side walls
+    (``wall`` thick, outside its inner volume) below its rim plus ``margin``."""
+    local = box.to_box_frame(points_robot)
+    half = np.asarray(box.size) / 2
+    ax, ay = np.abs(local[:, 0]), np.abs(local[:, 1])
+    in_outer = (ax < half[0] + wall + margin) & (ay < half[1] + wall + margin)
+    in_inner = (ax < half[0] - margin) & (ay < half[1] - margin)
+    height = (local[:, 2] < half[2] + margin) & (local[:, 2] > -half[2] - wall - margin)
+    out: NDArray[np.bool_] = in_outer & ~in_inner & height
+    return out
 
 
 def placing_demonstration(n: int = 200) -> NDArray[np.float64]:
@@ -628,6 +665,7 @@ class GraspExecutor:
         self._hang = 0.0
         self._hang_side = 0.0
         self._held_seen: tuple[float, float] | None = None
+        self._held_local: NDArray[np.float64] | None = None
         self._t_start = self.robot.time()
         self._phase_deadline = np.inf
         self._q_initial = self.robot.arm_joint_positions(arm)
@@ -883,13 +921,16 @@ class GraspExecutor:
         cloud = self_filter(
             frame.cloud_camera, frame.T_robot_camera, spheres, intrinsics=frame.intrinsics
         )
-        held = held_extent(
-            frame.T_robot_camera.apply(cloud.points), p, rim_z=box.top_z, radius=_HELD_RADIUS
-        )
-        if held is None:
+        near = held_points(frame.T_robot_camera.apply(cloud.points), p, rim_z=box.top_z)
+        held = None if near is None else held_extent(near, p, rim_z=box.top_z, min_points=1)
+        if near is None or held is None:
             self._event("held", "the held object is not seen clear of the rim; kept the estimate")
             return
         self._held_seen = held
+        # As the hand holds it: rigid with the TCP (its swing is what _HELD_MARGIN allows for).
+        T_tcp = self.kinematics.fk(self._arm, self._q())
+        step = max(1, len(near) // _HELD_SAMPLES)
+        self._held_local = T_tcp.inverse().apply(near[::step])
         down, side = held
         # What the camera saw of the object before the grasp still hangs at least as far.
         if obstacles is not None and obstacles.labels is not None and affordance.segment >= 0:
@@ -1247,6 +1288,8 @@ class GraspExecutor:
         joint planner's collision model knows the hand, not what it holds. None when clear."""
         if not self._hand_closed or self._hang <= 0.0:
             return None
+        if self._held_local is not None:
+            return self._held_points_clash(q_path)
         reach = self._hang_side + self.kinematics.config.wall + _HELD_MARGIN
         for q in q_path:
             p = self.kinematics.fk(self._arm, q).translation
@@ -1256,6 +1299,24 @@ class GraspExecutor:
                     return (
                         f"the held object (reach {self._hang:.2f} m) would meet the {name} "
                         f"box's wall with the TCP at {np.round(p, 3).tolist()}"
+                    )
+        return None
+
+    def _held_points_clash(self, q_path: NDArray[np.float64]) -> str | None:
+        """``_held_clash`` for an object the camera measured in the hand: its points, carried
+        rigidly with the TCP along the path, must keep ``_HELD_MARGIN`` from every wall."""
+        assert self._held_local is not None
+        wall = self.kinematics.config.wall
+        for q in q_path:
+            T = self.kinematics.fk(self._arm, q)
+            pts = T.apply(self._held_local)
+            for name, box in self.kinematics.boxes.items():
+                hit = wall_crossing(box, pts, wall=wall, margin=_HELD_MARGIN)
+                if hit.any():
+                    p = np.round(pts[hit][0], 3).tolist()
+                    return (
+                        f"the held object would meet the {name} box's wall at {p} with the "
+                        f"TCP at {np.round(T.translation, 3).tolist()}"
                     )
         return None
 

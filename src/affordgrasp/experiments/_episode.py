@@ -255,7 +255,11 @@ def run_episode(
         verdict = judge(before, cell.object_states(), robot_reason=report.reason)
         if report.outcome_hint != "placed":
             # The robot's own account: it knows it did not place anything.
-            memory.record(chosen.T_robot_grasp, report.reason or "failed")
+            memory.record(
+                chosen.T_robot_grasp,
+                report.reason or "failed",
+                seen_points=None if seg is None else seg.cloud.points,
+            )
         record = GraspRecord(
             index=len(grasps),
             affordance=chosen.to_dict(),

@@ -119,8 +119,9 @@ class ClearanceAware:
         object_failure_cost: Cost of each past failure on the same object after its first
             (one failure may be the spot's fault, which ``failure_radius`` handles).
         recent_failures: Affordances within ``failure_radius`` of one of this many latest
-            failures are skipped outright, as the paper's heuristic does: the scene there has
-            not changed, so the same grasp would fail again.
+            failures are skipped outright, as the paper's heuristic does, while the scene there
+            has not changed (the same grasp would fail again); once the camera sees the spot
+            changed (the failed grasp moved the object), its nearness only costs.
         min_grasp_height: Grasps whose centre is lower than this above the box floor are
             skipped, m: the fingers (2 cm thick) cannot close under so flat an object (a
             plate or a bracket's leg lying flat). In campaigns 3 of 27 such grasps held.
@@ -198,11 +199,14 @@ class ClearanceAware:
     def select(
         self, affordances: Sequence[GraspAffordance], context: SelectionContext
     ) -> GraspAffordance | None:
+        seen = None if context.segmentation is None else context.segmentation.cloud.points
         ok = [
             a
             for a in affordances
             if is_executable(a)
-            and context.memory.distance_to_recent(a.position, self.recent_failures)
+            and context.memory.distance_to_recent(
+                a.position, self.recent_failures, unchanged_in=seen
+            )
             >= self.failure_radius
             and a.position[2] - context.box.floor_z >= self.min_grasp_height
         ]
