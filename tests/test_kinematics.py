@@ -21,6 +21,7 @@ from affordgrasp.execution import (
 )
 from affordgrasp.execution._kinematics import R_FLIP_Z, rotation_angle
 from affordgrasp.geometry import SE3, BoxSpec
+from affordgrasp.selection import is_executable
 from affordgrasp.sim.cell import DEFAULT_SOURCE_BOX, DEFAULT_TARGET_BOX
 
 pytestmark = pytest.mark.sim
@@ -195,6 +196,28 @@ def test_labelling_30_affordances_labels_every_one(kin: ArmKinematics) -> None:
         assert {"reachable", "collision_free", "arm", "arms", "reason"} <= set(a.labels)
         assert (a.labels["arm"] is None) == (not a.labels["reachable"])
     assert any(a.labels and a.labels["reachable"] for a in labelled)
+
+
+def test_lazy_labelling_stops_at_the_first_executable_and_leaves_the_rest(
+    kin: ArmKinematics,
+) -> None:
+    """With ``until``, labelling goes in the given order and stops after the first grasp the
+    predicate accepts (an unreachable one before it is labelled red); the rest come back
+    unlabelled, in order, and a full labelling gives the same labels to the labelled ones."""
+    affordances = [
+        _affordance((2.1, 0.0, 1.0), (0.0, 1.0, 0.0)),  # unreachable
+        _affordance((0.62, -0.12, 1.12), (0.0, 1.0, 0.0)),  # reachable
+        _affordance((0.62, 0.12, 1.12), (0.0, 1.0, 0.0)),  # reachable, never labelled
+    ]
+    q = {arm: kin.home(arm) for arm in ("right", "left")}
+    lazy = label_affordances(affordances, kin, q_current=q, until=is_executable)
+    assert [a.labels is not None for a in lazy] == [True, True, False]
+    assert lazy[2] is affordances[2]
+    assert lazy[0].labels is not None and not lazy[0].labels["reachable"]
+    full = label_affordances(affordances, kin, q_current=q)
+    for a, b in zip(lazy[:2], full[:2], strict=True):
+        assert a.labels is not None and b.labels is not None
+        assert a.labels["arm"] == b.labels["arm"] and a.labels["reachable"] == b.labels["reachable"]
 
 
 def test_joint_path_goes_around_the_box_walls_when_the_straight_one_collides(

@@ -16,6 +16,7 @@ from affordgrasp.selection import (
     HighestFirst,
     SelectionContext,
     get_policy,
+    is_executable,
     policy_names,
 )
 
@@ -90,6 +91,21 @@ def test_a_failed_spot_counts_until_the_camera_sees_it_changed() -> None:
     context = SelectionContext(BOX, memory, _seg(moved))
     assert ClearanceAware().select([retry], context) is retry
     assert HighestFirst().select([retry], context) is None
+
+
+def test_policies_rank_without_labels_and_select_the_first_executable_of_their_order() -> None:
+    """``rank`` orders the candidates whatever their labels (highest first for the paper's
+    heuristic, cheapest for clearance); ``select`` takes the first executable one in that
+    order, so labelling in rank order until one is executable chooses the same grasp."""
+    high_red = grasp(0.62, 0.0, 0.95, ok=False)
+    mid, low = grasp(0.70, 0.1, 0.90), grasp(0.55, -0.1, 0.85)
+    context = SelectionContext(BOX)
+    for policy in (HighestFirst(), ClearanceAware()):
+        order = policy.rank([low, high_red, mid], context)
+        assert order[0] is high_red  # labels are not consulted
+        expected = next(a for a in order if is_executable(a))
+        assert policy.select([low, high_red, mid], context) is expected
+    assert HighestFirst().rank([low, high_red, mid], context) == [high_red, mid, low]
 
 
 def test_no_policy_chooses_when_nothing_is_executable() -> None:

@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from affordgrasp.commands.extract import write_json_atomic
     from affordgrasp.commands.run import _print_grasp, _print_look
-    from affordgrasp.experiments import Look, run_episode
+    from affordgrasp.experiments import EpisodeConfig, Look, run_episode
     from affordgrasp.selection import is_executable
     from affordgrasp.sim.camera import render_overview
     from affordgrasp.viz import affordance_picture, save_picture
@@ -69,9 +69,10 @@ def main(argv: list[str] | None = None) -> int:
         looks.append(look)
 
     print(f"demo: ARMAR-6 clears a box of 6 unknown objects (seed {args.seed}, {args.policy})")
+    # The report shows every affordance green or red, as the operator's view would.
     result = run_episode(
         seed=args.seed, policy=args.policy, on_start=on_start, on_look=on_look,
-        on_grasp=_print_grasp,
+        on_grasp=_print_grasp, config=EpisodeConfig(label_all=True),
     )  # fmt: skip
     cell = held["cell"]
     Image.fromarray(render_overview(cell.model, cell.data)).save(out / "after.png")

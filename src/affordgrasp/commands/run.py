@@ -54,9 +54,11 @@ def _print_pull(p: dict[str, object]) -> None:
 
 
 def _print_look(look: Look) -> None:
-    green = sum(is_executable(a) for a in look.affordances if a.labels)
+    labelled = [a for a in look.affordances if a.labels]
+    green = sum(is_executable(a) for a in labelled)
     print(
-        f"  looked: {len(look.affordances)} affordances, {green} reachable and collision-free",
+        f"  looked: {len(look.affordances)} affordances, {len(labelled)} labelled (in the "
+        f"policy's order), {green} reachable and collision-free",
         file=sys.stderr,
         flush=True,
     )

@@ -18,7 +18,7 @@ the safe height above the box to the grasp, would sweep through seen points of o
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -490,6 +490,7 @@ def label_affordances(
     target_box: BoxSpec | None = None,
     lift_height: float = 0.22,
     park_other: bool = True,
+    until: Callable[[GraspAffordance], bool] | None = None,
 ) -> list[GraspAffordance]:
     """Copies of ``affordances`` with feasibility ``labels`` for the arms in ``arms``.
 
@@ -518,6 +519,9 @@ def label_affordances(
         lift_height: The executor's lift, m (``ExecutorConfig.lift_height``).
         park_other: The executor parks the idle arm first (``ExecutorConfig.park_other_arm``):
             check against the idle arm's park pose instead of where it is now.
+        until: Label in the given order and stop after the first labelled affordance for
+            which this is true (e.g. ``is_executable``, with the affordances in a policy's
+            order); the rest are returned unlabelled. None labels all.
     """
     for arm in arms:
         if arm not in q_current:
@@ -557,6 +561,8 @@ def label_affordances(
                 lift_height=lift_height,
             )
         out.append(a.with_(labels={**(a.labels or {}), **_labels(a, plans, current)}))
+        if until is not None and until(out[-1]):
+            return out + list(affordances[len(out) :])
     return out
 
 

@@ -26,7 +26,7 @@ from affordgrasp.io import SceneSpec
 from affordgrasp.perception import Segmentation, self_filter
 from affordgrasp.pipeline import Pipeline, PipelineConfig
 from affordgrasp.robot import Robot
-from affordgrasp.selection import FailureMemory, SelectionContext, get_policy
+from affordgrasp.selection import FailureMemory, SelectionContext, get_policy, is_executable
 
 if TYPE_CHECKING:
     from affordgrasp.execution import ArmKinematics, PullPlan
@@ -53,6 +53,10 @@ class EpisodeConfig:
             wall away from it (``PullAffordance``) and look again, at most this many times
             per episode; 0 keeps the paper's protocol. Pulls are not grasp executions.
         pull: Which objects get pulls and how far.
+        label_all: Label every affordance of a look (what an operator's view shows, green and
+            red). False labels lazily when the policy can rank (``SelectionPolicy``): in its
+            order until one is executable, which chooses the same grasp for a fraction of the
+            inverse kinematics; the other affordances of the look stay unlabelled.
     """
 
     n_objects: int = 6
@@ -65,6 +69,7 @@ class EpisodeConfig:
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     max_pulls: int = 6
     pull: PullConfig = field(default_factory=PullConfig)
+    label_all: bool = False
 
     def __post_init__(self) -> None:
         if self.n_objects < 1 or self.frames_per_look < 1 or self.max_failures < 1:
@@ -216,14 +221,24 @@ def run_episode(
             rgb = frame.rgb
         seg = result.segmentation
         obstacles = None if seg is None else SeenObstacles(seg.cloud.points, seg.labels)
+        context = SelectionContext(cell.source_box, memory, seg)
+        rank = getattr(selection, "rank", None)
+        lazy = False
+        order = list(result.affordances)
+        if not cfg.label_all and rank is not None:
+            lazy = True
+            first = rank(order, context)
+            ranked = {id(a) for a in first}
+            order = first + [a for a in order if id(a) not in ranked]
         labelled = label_affordances(
-            result.affordances,
+            order,
             kinematics,
             q_current={arm: robot.arm_joint_positions(arm) for arm in robot.arms},
             obstacles=obstacles,
             target_box=cell.target_box,
+            until=is_executable if lazy else None,
         )
-        chosen = selection.select(labelled, SelectionContext(cell.source_box, memory, seg))
+        chosen = selection.select(labelled, context)
         if on_look is not None:
             on_look(Look(labelled, seg, scene, rgb, chosen))
         if chosen is None or not chosen.labels or chosen.labels.get("arm") is None:

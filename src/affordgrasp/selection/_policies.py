@@ -37,7 +37,12 @@ def is_executable(a: GraspAffordance) -> bool:
 
 
 class SelectionPolicy(Protocol):
-    """Step V: choose the next affordance to execute, or None when none is acceptable."""
+    """Step V: choose the next affordance to execute, or None when none is acceptable.
+
+    A policy may also offer ``rank(affordances, context)``: the candidates in its order of
+    preference regardless of their feasibility labels, ``select`` taking the first executable
+    one. The episode then labels lazily, in that order, until one is executable.
+    """
 
     @property
     def name(self) -> str: ...
@@ -86,17 +91,22 @@ class HighestFirst:
     recent_failures: int = 3
     min_grasp_height: float = 0.022
 
-    def select(
+    def rank(
         self, affordances: Sequence[GraspAffordance], context: SelectionContext
-    ) -> GraspAffordance | None:
+    ) -> list[GraspAffordance]:
+        """Highest first, those near the recent failures left out (labels not consulted)."""
         ok = [
             a
             for a in affordances
-            if is_executable(a)
-            and context.memory.distance_to_recent(a.position, self.recent_failures)
+            if context.memory.distance_to_recent(a.position, self.recent_failures)
             >= self.failure_radius
         ]
-        return max(ok, key=lambda a: float(a.position[2])) if ok else None
+        return sorted(ok, key=lambda a: -float(a.position[2]))
+
+    def select(
+        self, affordances: Sequence[GraspAffordance], context: SelectionContext
+    ) -> GraspAffordance | None:
+        return next((a for a in self.rank(affordances, context) if is_executable(a)), None)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -196,26 +206,32 @@ class ClearanceAware:
         c -= 2.0 * float(a.position[2] - context.box.floor_z)  # tie-break: higher is better
         return c
 
-    def select(
+    def rank(
         self, affordances: Sequence[GraspAffordance], context: SelectionContext
-    ) -> GraspAffordance | None:
+    ) -> list[GraspAffordance]:
+        """Lowest cost first; grasps too flat or at a recent, unchanged failed spot left out
+        (labels not consulted)."""
         seen = None if context.segmentation is None else context.segmentation.cloud.points
         ok = [
             a
             for a in affordances
-            if is_executable(a)
-            and context.memory.distance_to_recent(
+            if context.memory.distance_to_recent(
                 a.position, self.recent_failures, unchanged_in=seen
             )
             >= self.failure_radius
             and a.position[2] - context.box.floor_z >= self.min_grasp_height
         ]
         if not ok:
-            return None
+            return []
         seg = context.segmentation
         tree = cKDTree(seg.cloud.points) if seg is not None and len(seg.cloud) else None
         failed = self.failed_segments(context, tree)
-        return min(ok, key=lambda a: self.cost(a, context, tree, failed))
+        return sorted(ok, key=lambda a: self.cost(a, context, tree, failed))
+
+    def select(
+        self, affordances: Sequence[GraspAffordance], context: SelectionContext
+    ) -> GraspAffordance | None:
+        return next((a for a in self.rank(affordances, context) if is_executable(a)), None)
 
 
 register_policy("highest", HighestFirst)
