@@ -345,22 +345,16 @@ def test_guarded_approach_stops_within_5mm_of_touching_the_object(world: World) 
 
 
 def test_guarded_approach_stops_on_the_box_floor_and_then_misses(world: World) -> None:
-    """With the source box emptied, a grasp tilted by 30° (forearm up, fingertips leading 3 cm
-    below the grasp centre) whose fingertips are 1 cm over the floor, aiming 2 cm into it,
-    touches the floor and stops within 5 mm of that first contact (by force, or where the
-    self-model says the arm would hit the box), pressing with less than 35 N (a stiff
-    fingertip meeting the floor at the approach speed); the hand closes on nothing and the
-    robot reports "missed"."""
+    """With the source box emptied, a grasp 1 cm over its floor, aiming 2 cm into it, touches
+    the floor and stops within 5 mm of that first contact (by force, or where the self-model
+    says the arm would hit the box), pressing with less than 20 N; the hand closes on nothing
+    and the robot reports "missed"."""
     world.restore()
     _lay_pipe(world.cell, world.cell.target_box.center[:2], target=True)
     floor = world.cell.source_box.floor_z
     T = world.grasp.T_robot_grasp
-    c, s = np.cos(np.deg2rad(-30.0)), np.sin(np.deg2rad(-30.0))
-    R_tilt = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # about the TCP's y
     grasp = world.grasp.with_(
-        T_robot_grasp=SE3.from_rotation_and_translation(
-            T.rotation() @ R_tilt, [*PIPE_XY, floor + 0.04]
-        )
+        T_robot_grasp=SE3.from_rotation_and_translation(T.rotation(), [*PIPE_XY, floor + 0.01])
     )
     executor = GraspExecutor(
         world.robot, world.kinematics, config=ExecutorConfig(floor_clearance=-0.02)
@@ -371,7 +365,7 @@ def test_guarded_approach_stops_on_the_box_floor_and_then_misses(world: World) -
     assert "source_box/floor" in str(seen.touched), seen.touched
     travel = float(np.linalg.norm(seen.end - seen.first_contact))
     assert travel <= 0.005, f"stopped {travel * 1000:.1f} mm after touching the floor"
-    assert seen.max_force_change < 35.0, f"pressed with {seen.max_force_change:.1f} N"
+    assert seen.max_force_change < 20.0, f"pressed with {seen.max_force_change:.1f} N"
     assert report.reason == "missed" and report.phase_reached == Phase.LIFT
     assert not report.aborted and report.outcome_hint == "failed"
     _assert_recovered(world, report, q_initial)

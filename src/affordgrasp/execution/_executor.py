@@ -415,9 +415,11 @@ def held_extent(
         distance of a point from it, m; None when :func:`held_points` sees no object.
     """
     near = held_points(points_robot, tcp, rim_z=rim_z, radius=radius, min_points=min_points)
-    if near is None:
-        return None
-    tcp = np.asarray(tcp, dtype=np.float64)
+    return None if near is None else _extent(near, np.asarray(tcp, dtype=np.float64))
+
+
+def _extent(near: NDArray[np.float64], tcp: NDArray[np.float64]) -> tuple[float, float]:
+    """(below, beside) of an object's points ``near`` the TCP ``tcp`` (see held_extent)."""
     beside = float(np.max(np.linalg.norm(near[:, :2] - tcp[:2], axis=1)))
     return max(0.0, float(tcp[2] - near[:, 2].min())), beside
 
@@ -922,10 +924,10 @@ class GraspExecutor:
             frame.cloud_camera, frame.T_robot_camera, spheres, intrinsics=frame.intrinsics
         )
         near = held_points(frame.T_robot_camera.apply(cloud.points), p, rim_z=box.top_z)
-        held = None if near is None else held_extent(near, p, rim_z=box.top_z, min_points=1)
-        if near is None or held is None:
+        if near is None:
             self._event("held", "the held object is not seen clear of the rim; kept the estimate")
             return
+        held = _extent(near, p)
         self._held_seen = held
         # As the hand holds it: rigid with the TCP (its swing is what _HELD_MARGIN allows for).
         T_tcp = self.kinematics.fk(self._arm, self._q())

@@ -74,9 +74,11 @@ class KinematicsConfig:
         table_overhang: The table top beyond a box's outer walls, m.
         table_thickness: m.
         clearance: Distance below which two geoms count as colliding, m (0: only overlap).
-        floor_allowance: Fingers and thumb may sink this deep into a box floor before it counts
-            as a collision, m: the guarded approach stops on the floor by force. Any other part
-            of the arm touching a floor collides.
+        floor_allowance: A hand may sink this deep into a box floor before it counts as a
+            collision, m: the guarded approach stops on the floor by force. This holds for
+            the forearm too, which lies level with a top-down grasp: on 25 seeds, allowing
+            only the fingers turned low grasps to tilted ones, and their success fell from 59%
+            to 33%.
     """
 
     position_tolerance: float = 1e-3
@@ -347,17 +349,6 @@ class ArmKinematics:
         self._c_floor = np.zeros(m.ngeom, dtype=bool)
         for name in self.boxes:
             self._c_floor[m.geom(f"{_OBSTACLE_PREFIX}{name}/floor").id] = True
-        # Only fingers and thumbs (the arm's own and its ghost copy's) may sink into a floor by
-        # ``floor_allowance``: they end the guarded approach there by force. A wrist or elbow
-        # that touches the floor stops the approach short of the grasp.
-        fingers = {g for arm in ARMS for g in arm_geoms[arm]["fingers"]}
-        self._c_floor_ok = np.array(
-            [
-                (m.geom(g).name or "").split("/", 2)[-1] in fingers
-                or (m.geom(g).name or "") in fingers
-                for g in range(m.ngeom)
-            ]
-        )
         self._c_ghost = {arm: np.zeros(m.ngeom, dtype=bool) for arm in ARMS}
         self._c_ghost_mocap = {}
         for arm in ARMS:
@@ -685,8 +676,7 @@ class ArmKinematics:
         """Contacts of ``arm`` at ``q`` (8,) with the robot's body, the other arm (at
         ``q_other``, default home) and the known boxes and tables; empty when free.
 
-        Box floors count only past ``config.floor_allowance`` of overlap for the fingers and
-        thumb; for the rest of the arm as any other obstacle.
+        Box floors count only past ``config.floor_allowance`` of overlap.
 
         Args:
             hand_closed: The fingers are closed (around an object): the model's open fingers
@@ -755,9 +745,7 @@ class ArmKinematics:
             if not (mine[g1] or mine[g2]):
                 continue
             dist = float(con.dist)
-            own = g1 if mine[g1] else g2
-            on_floor = self._c_floor[g1] or self._c_floor[g2]
-            if on_floor and self._c_floor_ok[own] and dist > -self.config.floor_allowance:
+            if (self._c_floor[g1] or self._c_floor[g2]) and dist > -self.config.floor_allowance:
                 continue
             slack = tolerance if (self._c_known[g1] or self._c_known[g2]) else 0.0
             if dist >= self.config.clearance + clearance - slack:

@@ -286,6 +286,7 @@ def run_episode(
             sim_time_s=robot.time() - t0,
             duration_s=report.duration_s,
             robot_detail=report.detail,
+            held_reach=report.held_reach,
         )
         grasps.append(record)
         if on_grasp is not None:

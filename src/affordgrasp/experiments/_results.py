@@ -20,6 +20,8 @@ class GraspRecord:
         duration_s: Simulated duration of the execution, s.
         robot_detail: The robot's own account of a failed or rough execution (what its
             sensors told it, e.g. the wrist force that stopped a move), None when all went well.
+        held_reach: How far the held object reached below and beside the hand, m, as the
+            camera saw it after the lift (``ExecutionReport.held_reach``); None when not seen.
     """
 
     index: int
@@ -32,9 +34,12 @@ class GraspRecord:
     sim_time_s: float
     duration_s: float
     robot_detail: str | None = None
+    held_reach: tuple[float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
+        if self.held_reach is not None:
+            d["held_reach"] = [round(v, 4) for v in self.held_reach]
         d["outcome"] = "success" if self.success else "failure"
         d["objects_placed"] = list(self.objects_placed)
         return d
