@@ -76,9 +76,9 @@ class KinematicsConfig:
         clearance: Distance below which two geoms count as colliding, m (0: only overlap).
         floor_allowance: A hand may sink this deep into a box floor before it counts as a
             collision, m: the guarded approach stops on the floor by force. This holds for
-            the forearm too, which lies level with a top-down grasp: on 25 seeds, allowing
-            only the fingers turned low grasps to tilted ones, and their success fell from 59%
-            to 33%.
+            the forearm too, which lies level with a top-down grasp. Allowing only the fingers
+            was tried: low grasps went to tilted hands and succeeded no more often (25 seeds,
+            33% against 36% at 2.2-3 cm above the floor), and fewer of them were feasible.
     """
 
     position_tolerance: float = 1e-3
