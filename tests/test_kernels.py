@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import connected_components
 
+from affordgrasp.errors import InputError
 from affordgrasp.perception import RadiusGraph, _kernels
 
 
@@ -112,3 +113,12 @@ def test_box_crop_keeps_what_is_inside_and_drops_nan_inf_and_zero_depth() -> Non
         dtype=np.float32,
     )
     np.testing.assert_array_equal(_kernels.box_crop(pts, A, b, lim), [0, 1])
+
+
+def test_graph_building_refuses_nan_points_and_a_bad_radius_by_name() -> None:
+    points = np.random.default_rng(0).random((50, 3))
+    points[7, 1] = np.nan
+    with pytest.raises(InputError, match="finite"):
+        RadiusGraph.build(points, 0.01)
+    with pytest.raises(InputError, match="radius"):
+        RadiusGraph.build(np.zeros((5, 3)), 0.0)

@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
+from affordgrasp.errors import InputError
 from affordgrasp.perception import _kernels
 
 
@@ -42,6 +43,10 @@ class RadiusGraph:
             empty = np.zeros(0, dtype=np.intp)
             return cls(n, float(radius), empty, empty)
         p = np.ascontiguousarray(points, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3 or not np.isfinite(p).all():
+            raise InputError(f"RadiusGraph needs finite (N, 3) points, got shape {p.shape}")
+        if not (np.isfinite(radius) and radius > 0):
+            raise InputError(f"RadiusGraph radius must be a positive distance in m, got {radius}")
         shape = _kernels.grid_shape(p, radius)
         if float(shape[0]) * shape[1] * shape[2] <= _kernels.MAX_GRID_CELLS:
             i, j = _kernels.radius_pairs(p, float(radius), shape)
