@@ -222,21 +222,24 @@ def run_episode(
         seg = result.segmentation
         obstacles = None if seg is None else SeenObstacles(seg.cloud.points, seg.labels)
         context = SelectionContext(cell.source_box, memory, seg)
+        # Lazily (the default): in the policy's order until one is executable; what the
+        # policy ranks out is not labelled at all.
         rank = getattr(selection, "rank", None)
-        lazy = False
-        order = list(result.affordances)
+        todo, rest = list(result.affordances), []
         if not cfg.label_all and rank is not None:
-            lazy = True
-            first = rank(order, context)
-            ranked = {id(a) for a in first}
-            order = first + [a for a in order if id(a) not in ranked]
-        labelled = label_affordances(
-            order,
-            kinematics,
-            q_current={arm: robot.arm_joint_positions(arm) for arm in robot.arms},
-            obstacles=obstacles,
-            target_box=cell.target_box,
-            until=is_executable if lazy else None,
+            todo = rank(todo, context)
+            ranked = {id(a) for a in todo}
+            rest = [a for a in result.affordances if id(a) not in ranked]
+        labelled = (
+            label_affordances(
+                todo,
+                kinematics,
+                q_current={arm: robot.arm_joint_positions(arm) for arm in robot.arms},
+                obstacles=obstacles,
+                target_box=cell.target_box,
+                until=None if cfg.label_all or rank is None else is_executable,
+            )
+            + rest
         )
         chosen = selection.select(labelled, context)
         if on_look is not None:
