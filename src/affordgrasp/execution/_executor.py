@@ -359,7 +359,7 @@ _LIFT_GUARD_DELAY = 0.4
 # At most this many of the held object's seen points are carried along a path check.
 _HELD_SAMPLES = 200
 
-# How far from the TCP a lifted object's points are looked for (``held_extent``), m: beyond
+# How far from the TCP a lifted object's points are looked for (``held_points``), m: beyond
 # ``max_hang`` by a little, short of the robot's torso behind the box.
 _HELD_RADIUS = 0.4
 
@@ -399,29 +399,21 @@ def held_points(
     return near
 
 
-def held_extent(
-    points_robot: NDArray[np.float64],
-    tcp: NDArray[np.float64],
-    *,
-    rim_z: float,
-    radius: float = _HELD_RADIUS,
-    min_points: int = 20,
-) -> tuple[float, float] | None:
-    """How far a lifted object reaches below and beside the hand, from a frame's points
-    (:func:`held_points`, same arguments).
+def held_extent(held: NDArray[np.float64], tcp: NDArray[np.float64]) -> tuple[float, float]:
+    """How far a lifted object reaches below and beside the hand.
+
+    Args:
+        held: (M, 3) the object's points (:func:`held_points`), robot frame, m.
+        tcp: (3,) TCP position, robot frame, m.
 
     Returns:
         (below, beside): the lowest point's depth under the TCP and the largest horizontal
-        distance of a point from it, m; None when :func:`held_points` sees no object.
+        distance of a point from it, m.
     """
-    near = held_points(points_robot, tcp, rim_z=rim_z, radius=radius, min_points=min_points)
-    return None if near is None else _extent(near, np.asarray(tcp, dtype=np.float64))
-
-
-def _extent(near: NDArray[np.float64], tcp: NDArray[np.float64]) -> tuple[float, float]:
-    """(below, beside) of an object's points ``near`` the TCP ``tcp`` (see held_extent)."""
-    beside = float(np.max(np.linalg.norm(near[:, :2] - tcp[:2], axis=1)))
-    return max(0.0, float(tcp[2] - near[:, 2].min())), beside
+    pts = np.asarray(held, dtype=np.float64).reshape(-1, 3)
+    tcp = np.asarray(tcp, dtype=np.float64)
+    beside = float(np.max(np.linalg.norm(pts[:, :2] - tcp[:2], axis=1)))
+    return max(0.0, float(tcp[2] - pts[:, 2].min())), beside
 
 
 def wall_crossing(
@@ -912,7 +904,8 @@ class GraspExecutor:
     def _measure_held(self, affordance: GraspAffordance, obstacles: SeenObstacles | None) -> None:
         """Set how far the held object reaches below (``_hang``) and beside (``_hang_side``)
         the TCP from one camera frame taken with the object lifted (``look_after_lift``)."""
-        p = self.kinematics.fk(self._arm, self._q()).translation
+        T_tcp = self.kinematics.fk(self._arm, self._q())
+        p = T_tcp.translation
         box = self._box_under(p)
         if box is None:
             return
@@ -927,10 +920,9 @@ class GraspExecutor:
         if near is None:
             self._event("held", "the held object is not seen clear of the rim; kept the estimate")
             return
-        held = _extent(near, p)
+        held = held_extent(near, p)
         self._held_seen = held
         # As the hand holds it: rigid with the TCP (its swing is what _HELD_MARGIN allows for).
-        T_tcp = self.kinematics.fk(self._arm, self._q())
         step = max(1, len(near) // _HELD_SAMPLES)
         self._held_local = T_tcp.inverse().apply(near[::step])
         down, side = held

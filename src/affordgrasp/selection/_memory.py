@@ -75,25 +75,26 @@ class FailureMemory:
     def clear(self) -> None:
         self.failures.clear()
 
-    def recent(self, k: int = 3) -> list[FailedGrasp]:
-        """The last ``k`` failures (the paper compares against the last three)."""
-        return self.failures[-k:] if k > 0 else []
-
-    def distance_to_recent(
-        self, position: ArrayLike, k: int = 3, *, unchanged_in: ArrayLike | None = None
-    ) -> float:
-        """Distance, m, from ``position`` (3,) to the nearest of the last ``k`` failures, or inf.
-
-        With ``unchanged_in`` (the points seen now, (N, 3)), failures whose spot has changed
-        since (``FailedGrasp.spot_changed``) do not count.
-        """
-        rec = self.recent(k)
+    def recent(self, k: int = 3, *, unchanged_in: ArrayLike | None = None) -> list[FailedGrasp]:
+        """The last ``k`` failures (the paper compares against the last three); with
+        ``unchanged_in`` (the points seen now, (N, 3)), only those whose spot has not changed
+        since (``FailedGrasp.spot_changed``)."""
+        rec = self.failures[-k:] if k > 0 else []
         if unchanged_in is not None:
             rec = [f for f in rec if not f.spot_changed(unchanged_in)]
-        if not rec:
-            return float("inf")
-        p = np.asarray(position, float)
-        return float(min(np.linalg.norm(f.position - p) for f in rec))
+        return rec
+
+    def distance_to_recent(self, position: ArrayLike, k: int = 3) -> float:
+        """Distance, m, from ``position`` (3,) to the nearest of the last ``k`` failures, or inf."""
+        return nearest_failure_distance(position, self.recent(k))
 
     def __len__(self) -> int:
         return len(self.failures)
+
+
+def nearest_failure_distance(position: ArrayLike, failures: list[FailedGrasp]) -> float:
+    """Distance, m, from ``position`` (3,) to the nearest of ``failures``, or inf."""
+    if not failures:
+        return float("inf")
+    p = np.asarray(position, float)
+    return float(min(np.linalg.norm(f.position - p) for f in failures))

@@ -11,7 +11,7 @@ from affordgrasp.affordances import GraspAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
 from affordgrasp.perception import Segmentation
-from affordgrasp.selection._memory import FailureMemory
+from affordgrasp.selection._memory import FailureMemory, nearest_failure_distance
 
 
 @dataclass
@@ -89,7 +89,6 @@ class HighestFirst:
     name: str = "highest"
     failure_radius: float = 0.05
     recent_failures: int = 3
-    min_grasp_height: float = 0.022
 
     def rank(
         self, affordances: Sequence[GraspAffordance], context: SelectionContext
@@ -212,13 +211,11 @@ class ClearanceAware:
         """Lowest cost first; grasps too flat or at a recent, unchanged failed spot left out
         (labels not consulted)."""
         seen = None if context.segmentation is None else context.segmentation.cloud.points
+        blocking = context.memory.recent(self.recent_failures, unchanged_in=seen)  # once a look
         ok = [
             a
             for a in affordances
-            if context.memory.distance_to_recent(
-                a.position, self.recent_failures, unchanged_in=seen
-            )
-            >= self.failure_radius
+            if nearest_failure_distance(a.position, blocking) >= self.failure_radius
             and a.position[2] - context.box.floor_z >= self.min_grasp_height
         ]
         if not ok:
