@@ -25,6 +25,7 @@ from affordgrasp.affordances import GraspAffordance, grasp_frame  # noqa: E402
 from affordgrasp.execution import (  # noqa: E402
     ArmKinematics,
     ExecutionReport,
+    ExecutorConfig,
     GraspExecutor,
     Phase,
     SeenObstacles,
@@ -33,7 +34,7 @@ from affordgrasp.execution import (  # noqa: E402
     label_affordances,
     wall_crossing,
 )
-from affordgrasp.geometry import BoxSpec, quaternion_from_matrix  # noqa: E402
+from affordgrasp.geometry import SE3, BoxSpec, quaternion_from_matrix  # noqa: E402
 from affordgrasp.io import SceneSpec  # noqa: E402
 from affordgrasp.pipeline import Pipeline  # noqa: E402
 from affordgrasp.sim.cell import Cell, CellConfig  # noqa: E402
@@ -276,6 +277,191 @@ def test_held_extent_measures_what_hangs_below_and_sticks_out_beside_the_hand() 
     below, beside = held_extent(plate, tcp)
     assert below == pytest.approx(0.0, abs=1e-9)
     assert beside == pytest.approx(np.hypot(0.15, 0.05), abs=0.01)
+
+
+@dataclass
+class Approach:
+    """What the approach did, seen from outside (ground truth and the wrist sensor)."""
+
+    first_contact: np.ndarray | None = None  # TCP at the first true contact of hand or arm
+    touched: str | None = None  # what it touched first
+    end: np.ndarray | None = None  # TCP when CLOSE began
+    max_force_change: float = 0.0  # N, wrist force change from the start of the approach
+
+
+def _run_watching_contact(
+    world: World, grasp: GraspAffordance, executor: GraspExecutor
+) -> tuple[ExecutionReport, Approach]:
+    """Execute, recording what happened during the approach."""
+    robot = world.robot
+    probe = world.first_contact_of_hand()
+    seen = Approach()
+    state: dict[str, object] = {"phase": None, "f0": None}
+
+    def on_tick(r: SimRobot) -> None:
+        if state["phase"] != Phase.APPROACH:
+            return
+        f = r.wrist_wrench(ARM)[:3]
+        if state["f0"] is None:
+            state["f0"] = f
+        change = float(np.linalg.norm(f - state["f0"]))  # type: ignore[operator]
+        seen.max_force_change = max(seen.max_force_change, change)
+        if seen.first_contact is None:
+            what = probe()
+            if what is not None:
+                seen.first_contact, seen.touched = r.tcp_pose(ARM).translation.copy(), what
+
+    def on_phase(phase: Phase) -> None:
+        state["phase"] = phase
+        if phase == Phase.CLOSE:
+            seen.end = robot.tcp_pose(ARM).translation.copy()
+
+    remove = robot.add_tick_callback(on_tick)
+    try:
+        report = executor.execute(grasp, ARM, target_box=world.cell.target_box, on_phase=on_phase)
+    finally:
+        remove()
+    return report, seen
+
+
+def test_guarded_approach_stops_within_5mm_of_touching_the_object(world: World) -> None:
+    """Descending onto the pipe, the hand stops within 5 mm of its first (true) contact."""
+    world.restore()
+    report, seen = _run_watching_contact(world, world.grasp, world.executor)
+    assert report.contact, "the wrist F/T sensor should have felt the pipe"
+    assert seen.first_contact is not None and seen.end is not None
+    assert "obj/pipe" in str(seen.touched)
+    travel = float(np.linalg.norm(seen.end - seen.first_contact))
+    assert travel <= 0.005, f"stopped {travel * 1000:.1f} mm after the first contact"
+    assert report.placed, report.detail
+
+
+def test_guarded_approach_stops_on_the_box_floor_and_then_misses(world: World) -> None:
+    """With the source box emptied, a grasp 1 cm over its floor, aiming 2 cm into it, touches
+    the floor and stops within 5 mm of that first contact (by force, or where the self-model
+    says the arm would hit the box), pressing with less than 20 N; the hand closes on nothing
+    and the robot reports "missed"."""
+    world.restore()
+    _lay_pipe(world.cell, world.cell.target_box.center[:2], target=True)
+    floor = world.cell.source_box.floor_z
+    T = world.grasp.T_robot_grasp
+    grasp = world.grasp.with_(
+        T_robot_grasp=SE3.from_rotation_and_translation(T.rotation(), [*PIPE_XY, floor + 0.01])
+    )
+    executor = GraspExecutor(
+        world.robot, world.kinematics, config=ExecutorConfig(floor_clearance=-0.02)
+    )
+    q_initial = world.robot.arm_joint_positions(ARM)
+    report, seen = _run_watching_contact(world, grasp, executor)
+    assert seen.first_contact is not None and seen.end is not None, "never touched the floor"
+    assert "source_box/floor" in str(seen.touched), seen.touched
+    travel = float(np.linalg.norm(seen.end - seen.first_contact))
+    assert travel <= 0.005, f"stopped {travel * 1000:.1f} mm after touching the floor"
+    assert seen.max_force_change < 20.0, f"pressed with {seen.max_force_change:.1f} N"
+    assert report.reason == "missed" and report.phase_reached == Phase.LIFT
+    assert not report.aborted and report.outcome_hint == "failed"
+    _assert_recovered(world, report, q_initial)
+
+
+ABORTS = [
+    (Phase.PRE_POSE, 1.0),
+    (Phase.APPROACH, 1.0),
+    (Phase.CLOSE, 0.3),
+    (Phase.LIFT, 0.5),
+    (Phase.TRANSPORT, 1.0),
+]
+
+
+@pytest.mark.parametrize(("phase", "after"), ABORTS, ids=[str(p) for p, _ in ABORTS])
+def test_abort_in_each_phase_opens_the_hand_and_returns_to_the_initial_pose(
+    world: World, phase: Phase, after: float
+) -> None:
+    """An abort ``after`` s into ``phase`` is reported with that phase; the hand ends open,
+    the arm at its initial joint positions, the pipe out of the hand."""
+    world.restore()
+    robot = world.robot
+    trigger = {"t": np.inf}
+
+    def on_phase(p: Phase) -> None:
+        if p == phase:
+            trigger["t"] = robot.time() + after
+
+    q_initial = robot.arm_joint_positions(ARM)
+    q_initial_other = robot.arm_joint_positions(OTHER)
+    report = world.executor.execute(
+        world.grasp,
+        ARM,
+        target_box=world.cell.target_box,
+        abort=lambda: robot.time() >= trigger["t"],
+        on_phase=on_phase,
+    )
+    assert report.aborted and report.reason == "aborted" and report.outcome_hint == "aborted"
+    assert report.phase_reached == phase
+    kinds = [e.kind for e in report.events]
+    assert "abort" in kinds and kinds[-1] == "returned"
+    robot.wait(0.5)
+    _assert_recovered(world, report, q_initial, q_initial_other)
+
+
+def test_an_unreachable_grasp_fails_before_the_arm_moves(world: World) -> None:
+    """A grasp 1.5 m away is "unreachable" in PRE_POSE; the arm stays where it was."""
+    world.restore()
+    robot = world.robot
+    T = SE3.from_rotation_and_translation(world.grasp.T_robot_grasp.rotation(), [2.1, 0.0, 1.0])
+    q_initial = robot.arm_joint_positions(ARM)
+    tcp_initial = robot.tcp_pose(ARM).translation
+    report = world.executor.execute(
+        world.grasp.with_(T_robot_grasp=T), ARM, target_box=world.cell.target_box
+    )
+    assert report.reason == "unreachable" and report.phase_reached == Phase.PRE_POSE
+    assert not report.aborted and "reach" in (report.detail or "")
+    assert np.max(np.abs(robot.arm_joint_positions(ARM) - q_initial)) < 0.02
+    assert np.linalg.norm(robot.tcp_pose(ARM).translation - tcp_initial) < 0.005
+
+
+def test_a_pipe_against_a_wall_is_pulled_away_from_it(world: World) -> None:
+    """Head-camera frames -> segmentation -> pull affordance -> plan -> pull: the pipe lying
+    against the box's right wall ends at least 2 cm further from it (it rolls under the palm:
+    its centre moves at most half as far as the palm), the hand open and the arm
+    back home (the pipe is not grasped, only dragged by the pressed palm)."""
+    from affordgrasp.affordances import pull_affordances
+    from affordgrasp.execution import plan_pull
+
+    world.restore()
+    robot, cell = world.robot, world.cell
+    wall_y = cell.source_box.center[1] - cell.source_box.size[1] / 2
+    _lay_pipe(cell, (0.76, wall_y + PIPE_RADIUS + 0.01))
+    q0 = robot.arm_joint_positions(ARM)
+    frames = [robot.capture() for _ in range(5)]
+    pipeline = Pipeline(SceneSpec(frames[0].T_robot_camera, cell.source_box, frames[0].intrinsics))
+    for frame in frames:
+        result = pipeline.process(frame.cloud_camera)
+    assert result.segmentation is not None
+    pulls = pull_affordances(result.segmentation, cell.source_box)
+    assert pulls, "the pipe lies against the wall: it should get a pull"
+    plan = None
+    for pull in pulls:  # as the episode does: the first one an arm can do
+        assert pull.direction[1] > 0.99 and pull.wall_distance < 0.04
+        for arm in (ARM, OTHER):
+            plan = plan_pull(world.kinematics, pull, arm, q_current=robot.arm_joint_positions(arm))
+            if plan is not None:
+                break
+        if plan is not None:
+            break
+    assert plan is not None and plan.arm == ARM, pulls
+    before, _, _ = world.pipe_state()
+    report = world.executor.pull(plan)
+    after, in_box, _ = world.pipe_state()
+    assert report.outcome_hint == "pulled", report.detail
+    assert [e.phase for e in report.events if e.kind == "phase"] == [
+        Phase.PRE_POSE,
+        Phase.APPROACH,
+        Phase.DRAG,
+        Phase.RETURN,
+    ]
+    assert in_box and after[1] - before[1] > 0.02, after - before
+    assert robot.hand_closure(ARM) < 0.1
+    assert np.max(np.abs(robot.arm_joint_positions(ARM) - q0)) < 0.02
 
 
 def test_held_points_are_the_object_seen_clear_of_the_rim() -> None:
