@@ -2,13 +2,13 @@
 
 - build and settle a 6-object scene with ARMAR-6: target < 10 s (one core);
 - physics speed with the robot and 6 objects in contact: target >= 20x real time (best of
-  three runs of 5 s simulated per workload). Three
-  workloads per scene: the pile at rest with every body awake (each contact solved every
-  step), the cell's default (island sleeping after settling) with the pile at rest, and the
-  default while the right arm sweeps to and fro above the box;
+  five runs of 5 s simulated per workload, each from the same saved state, the runs of one
+  scene spread over the whole measurement). Three workloads per scene: the pile at rest with
+  every body awake (each contact solved every step), the cell's default (island sleeping) with
+  the pile at rest, and the default while the right arm sweeps to and fro above the box;
 - `scene` + `extract` coverage over many seeds, generated and user objects: target >= 95%.
 
-    python bench/bench_cell.py [--seeds N] [--coverage-seeds N]
+    python bench/bench_cell.py [--seeds N] [--repeats N] [--coverage-seeds N]
 """
 
 from __future__ import annotations
@@ -34,43 +34,71 @@ from affordgrasp.sim.objects import generate_objects
 from affordgrasp.sim.robot import ArmarLayout
 
 WORKLOADS = ("awake", "sleeping", "arm moving")
+_SLEEP = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
 
 
-def _speed(cell: Cell, seconds: float, *, sweep: bool = False, repeats: int = 3) -> float:
-    """Simulated seconds per wall-clock second over ``seconds`` of robot time: the best of
-    ``repeats`` runs, as ``timeit`` reports (the machines are shared; a slower run measures
-    the neighbours, not the physics)."""
-    m, d = cell.model, cell.data
-    layout = ArmarLayout(prefix=ROBOT_PREFIX)
-    act = [m.actuator(a).id for a in layout.arm_actuators("right")]
-    home = d.ctrl[act].copy()
-    dt = m.opt.timestep
-    n = round(seconds / dt)
-    best = 0.0
-    for _ in range(repeats):
+class _Timed:
+    """One settled scene and the states its workloads start from.
+
+    Every run of a workload starts from the same saved state, so repeats do the same work and
+    the best of them measures the physics, not the neighbours (these machines are shared and
+    their speed changes by up to 2x for seconds at a time).
+    """
+
+    def __init__(self, seed: int) -> None:
+        t0 = time.perf_counter()
+        rng = np.random.default_rng(seed)
+        objects = generate_objects(rng, 6)
+        self.cell, _ = build_scene(objects, seed=rng, config=CellConfig(robot=True, sleep=False))
+        self.build_s = time.perf_counter() - t0
+        m, d = self.cell.model, self.cell.data
+        self.awake = mujoco.MjData(m)
+        mujoco.mj_copyData(self.awake, m, d)
+        # The cell's default (CellConfig.sleep): after a second at rest the pile sleeps.
+        m.opt.enableflags |= _SLEEP
+        self.cell.step(round(1.0 / m.opt.timestep))
+        self.asleep = mujoco.MjData(m)
+        mujoco.mj_copyData(self.asleep, m, d)
+        layout = ArmarLayout(prefix=ROBOT_PREFIX)
+        self.act = [m.actuator(a).id for a in layout.arm_actuators("right")]
+        self.best = dict.fromkeys(WORKLOADS, 0.0)
+
+    def run(self, workload: str, seconds: float) -> None:
+        """One run of ``seconds`` simulated; keeps the best speed, x real time."""
+        m, d = self.cell.model, self.cell.data
+        start = self.awake if workload == "awake" else self.asleep
+        mujoco.mj_copyData(d, m, start)
+        if workload == "awake":
+            m.opt.enableflags &= ~_SLEEP
+        else:
+            m.opt.enableflags |= _SLEEP
+        home = d.ctrl[self.act].copy()
+        dt = m.opt.timestep
+        n = round(seconds / dt)
         t0 = time.perf_counter()
         for k in range(0, n, 10):
-            if sweep:  # shoulder and elbow swing 0.3 rad at 0.5 Hz: the arm passes over the box
+            if workload == "arm moving":  # shoulder and elbow swing 0.3 rad at 0.5 Hz over the box
                 phase = np.sin(2 * np.pi * 0.5 * k * dt)
-                d.ctrl[act[0]] = home[0] + 0.3 * phase
-                d.ctrl[act[3]] = home[3] + 0.3 * phase
-            cell.step(10)
-        best = max(best, n * dt / (time.perf_counter() - t0))
-    return best
+                d.ctrl[self.act[0]] = home[0] + 0.3 * phase
+                d.ctrl[self.act[3]] = home[3] + 0.3 * phase
+            self.cell.step(10)
+        speed = n * dt / (time.perf_counter() - t0)
+        self.best[workload] = max(self.best[workload], speed)
 
 
-def build_and_speed(seed: int) -> tuple[float, dict[str, float]]:
-    """Build-and-settle time, s, and the physics speed of each workload, x real time."""
-    t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    objects = generate_objects(rng, 6)
-    cell, _ = build_scene(objects, seed=rng, config=CellConfig(robot=True, sleep=False))
-    build_s = time.perf_counter() - t0
-    speeds = {"awake": _speed(cell, 5.0)}
-    cell.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP  # the default: CellConfig.sleep
-    speeds["sleeping"] = _speed(cell, 5.0)
-    speeds["arm moving"] = _speed(cell, 5.0, sweep=True)
-    return build_s, speeds
+def measure(seeds: int, repeats: int, seconds: float = 5.0) -> list[_Timed]:
+    """Build every scene, then time every workload of every scene once per round, for
+    ``repeats`` rounds: a slow spell of the machine then costs one run of each, not all."""
+    scenes = []
+    for s in range(seeds):
+        scenes.append(_Timed(s))
+        print(f"seed {s}: build+settle {scenes[-1].build_s:5.2f} s", flush=True)
+    for r in range(repeats):
+        for sc in scenes:
+            for w in WORKLOADS:
+                sc.run(w, seconds)
+        print(f"  timing round {r + 1}/{repeats} done", flush=True)
+    return scenes
 
 
 def user_meshes(folder: Path) -> list[str]:
@@ -126,25 +154,23 @@ def scene_extract(tmp: Path, seed: int, objects: list[str] | None) -> Coverage:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seeds", type=int, default=5, help="scenes timed (default 5)")
+    ap.add_argument("--repeats", type=int, default=5, help="timed runs per workload (default 5)")
     ap.add_argument(
         "--coverage-seeds", type=int, default=10, help="scenes scored per kind (default 10)"
     )
     args = ap.parse_args(argv)
-    builds: list[float] = []
-    speeds: dict[str, list[float]] = {w: [] for w in WORKLOADS}
-    for s in range(args.seeds):
-        b, x = build_and_speed(s)
-        builds.append(b)
-        for w in WORKLOADS:
-            speeds[w].append(x[w])
-        each = ", ".join(f"{w} {x[w]:5.1f}x" for w in WORKLOADS)
-        print(f"seed {s}: build+settle {b:5.2f} s; physics (x real time) {each}", flush=True)
+    scenes = measure(args.seeds, args.repeats)
+    for s, sc in enumerate(scenes):
+        each = ", ".join(f"{w} {sc.best[w]:5.1f}x" for w in WORKLOADS)
+        print(f"seed {s}: physics (x real time, best of {args.repeats}) {each}")
+    builds = [sc.build_s for sc in scenes]
     print(
         f"build+settle: median {np.median(builds):.2f} s, max {max(builds):.2f} s (target < 10 s)"
     )
     for w in WORKLOADS:
+        x = [sc.best[w] for sc in scenes]
         print(
-            f"physics, {w}: median {np.median(speeds[w]):.1f}x, min {min(speeds[w]):.1f}x "
+            f"physics, {w}: median {np.median(x):.1f}x, min {min(x):.1f}x "
             "real time (target >= 20x)"
         )
     with tempfile.TemporaryDirectory() as tmp_s:

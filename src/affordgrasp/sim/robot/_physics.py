@@ -14,14 +14,15 @@ class PhysicsOptions:
     """Global MuJoCo options the robot's gains and the hand's contacts were tuned with.
 
     Attributes:
-        timestep: s. Contact solref time constants (8 ms) need at least 2 steps per constant.
+        timestep: s; 1/300 s makes the 10 ms control tick three steps. Contact solref time
+            constants (the hand's 8 ms) need at least 2 steps per constant.
         integrator: ``implicitfast`` integrates the servos' damping implicitly (stable, cheap).
         cone: ``elliptic`` friction cones hold grasped objects without the pyramid's creep.
         impratio: Frictional-to-normal impedance ratio; > 1 reduces slip in grasps.
         iterations: Main solver iterations.
     """
 
-    timestep: float = 0.0025
+    timestep: float = 1 / 300
     integrator: str = "implicitfast"
     cone: str = "elliptic"
     impratio: float = 10.0
