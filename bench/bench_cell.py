@@ -29,7 +29,7 @@ import mujoco
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.cli import main as cli
 from affordgrasp.experiments import Coverage, score_affordances
-from affordgrasp.sim.cell import ROBOT_PREFIX, Cell, CellConfig, build_scene
+from affordgrasp.sim.cell import ROBOT_PREFIX, CellConfig, build_scene
 from affordgrasp.sim.objects import generate_objects
 from affordgrasp.sim.robot import ArmarLayout
 
