@@ -170,8 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     for w in WORKLOADS:
         x = [sc.best[w] for sc in scenes]
         print(
-            f"physics, {w}: median {np.median(x):.1f}x, min {min(x):.1f}x "
-            "real time (target >= 20x)"
+            f"physics, {w}: median {np.median(x):.1f}x, min {min(x):.1f}x real time (target >= 20x)"
         )
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
