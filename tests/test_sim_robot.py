@@ -308,6 +308,38 @@ def test_floating_hand_lifts_a_5cm_pipe_and_holds_it(side: str, obj: str, in_box
     _assert_clean(d)
 
 
+def test_floating_hand_turned_15_degrees_lifts_a_bracket_by_its_standing_leg() -> None:
+    """A bracket lies on its flat leg; its 4 cm standing leg is grasped 1.5 cm above the floor
+    with the hand turned -15° about the TCP's y axis (the first turn the feasibility labels
+    try, ``DEFAULT_TILTS_DEG``): the hand lifts it 20 cm and holds it."""
+    spec = robot.floating_hand_spec(side="right")
+    bracket = spec.worldbody.add_body(name="bracket", pos=[0, 0, 0])
+    bracket.add_freejoint()
+    for half, pos in (
+        ([0.02, 0.075, 0.002], [0.02, 0, 0.002]),
+        ([0.002, 0.075, 0.02], [0.002, 0, 0.02]),
+    ):
+        bracket.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=pos, mass=0.15)
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    a = np.deg2rad(-15.0)
+    R = R_TOP_DOWN @ np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    d.qpos[:6] = d.ctrl[:6] = robot.floating_hand_ctrl(
+        SE3.from_rotation_and_translation(R, [0, 0, 0.2])
+    )
+    mujoco.mj_forward(m, d)
+    rig = Rig(m, d, "right")
+    rig.run(0.3)
+    rig.run(1.0, z=0.015)
+    rig.run(0.8, close=1.0)
+    rig.run(0.2)
+    rig.run(1.0, z=0.215)
+    rig.run(1.0)
+    assert d.xpos[m.body("bracket").id, 2] > 0.15, "bracket not lifted"
+    assert not robot.hand_is_empty(m, d, "right")
+    _assert_clean(d)
+
+
 def test_hand_closed_on_air_registers_empty() -> None:
     """Closed with nothing inside, fingers and thumb reach their closed limits, no contact."""
     rig = _rig(tcp_z=0.3)

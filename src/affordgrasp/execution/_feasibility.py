@@ -8,8 +8,9 @@ body, the other arm, nor the known boxes and tables (``ArmKinematics.collisions`
 The hand's TCP may take a grasp in more than one way: closing has no sign, so the grasp turned
 180° about its approach axis is the same grasp; and a power grasp wraps around the palm's width
 axis (the TCP's y, a held cylinder's axis), so small turns about it keep the grasp. Both are
-tried, untilted first, because ARMAR-6's hand and last wrist link lie flat, ~40 cm long, at
-the height of a top-down grasp: deep in a box many poses only fit turned or tilted.
+tried (in the order of ``DEFAULT_TILTS_DEG``, -15° first), because ARMAR-6's hand and last
+wrist link lie flat, ~40 cm long, at the height of a top-down grasp: deep in a box many poses
+only fit turned or tilted, and a slightly turned hand holds low objects better.
 
 Objects are not in the self-model, but the head camera sees them: with ``SeenObstacles`` (the
 segmented cloud of the box) a grasp is also not collision-free when the hand, moving down from
@@ -31,11 +32,14 @@ from affordgrasp.execution._kinematics import ARMS, R_FLIP_Z, ArmKinematics
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.robot import Arm
 
-# Turns about the TCP's y axis tried in this order, degrees (0 first: the grasp as extracted).
-# bench/bench_reach.py, 3 cm above the floor of the cell's box: no tilt makes 44% of the grasps
-# feasible, ±15° 51%, ±30° 66%; over 8 seeded episodes ±30° cleared one object more at the same
-# success rate.
-DEFAULT_TILTS_DEG: tuple[float, ...] = (0.0, 15.0, -15.0, 30.0, -30.0)
+# Turns about the TCP's y axis tried in this order, degrees. -15° first: a hand turned so, its
+# fingertips and thumb tip meet low, and low objects are held where the hand as extracted (0°)
+# pushes them away. The floating hand on a floor (no arm), 5 offsets each: a 3 cm pipe held
+# 0/10 at 0° and 8/10 at -15°, a bracket's standing leg 0/10 and 10/10, a 5 cm pipe and a
+# cable canal 15/15 at both; positive turns held less. Negative turns also lift ARMAR-6's
+# forearm off the box floor. Over 12 seeded episodes this order took 41 of 69 grasps where
+# (0, 15, -15, 30, -30) took 35 of 69, and cleared 41 objects instead of 36 (of 72).
+DEFAULT_TILTS_DEG: tuple[float, ...] = (-15.0, 0.0, -30.0, 15.0, 30.0)
 
 # Choosing between two feasible arms: the one on the object's side unless the other's joints
 # move this much less, rad.
@@ -346,10 +350,10 @@ def plan_grasp(
 
     Variants whose hand (rigid in the TCP frame) would hit a box, or seen points, anywhere on
     its way straight down from the safe height to the grasp are ruled out without IK; the rest
-    are tried by tilt (0 first), and among the feasible ones of the first tilt that has any,
-    the one whose grasp solution is nearest ``q_current`` wins. When none is feasible, the
-    returned plan is the most nearly feasible (reachable but colliding over unreachable) with
-    ``reason`` set.
+    are tried by tilt in the order of ``tilts_deg``, and among the feasible ones of the first
+    tilt that has any, the one whose grasp solution is nearest ``q_current`` wins. When none
+    is feasible, the returned plan is the most nearly feasible (reachable but colliding over
+    unreachable) with ``reason`` set.
 
     Args:
         kinematics: The robot's self-model with the known boxes.
