@@ -260,3 +260,32 @@ def merge_small_regions(
         if lab[v] >= 0 and counts[lab[v]] < min_size:
             lab[v] = -1
     return lab
+
+
+@numba.njit(cache=True)
+def inside_spheres_by_window(
+    points: NDArray[np.float32],
+    index: NDArray[np.intp],
+    centres: NDArray[np.float64],
+    radii: NDArray[np.float64],
+    windows: NDArray[np.int64],
+) -> NDArray[np.bool_]:
+    """(N,) points inside some sphere, each sphere ``k`` tested only against the points whose
+    pixel lies in its image window ``windows[k] = (u0, u1, v0, v1)`` (inclusive; u0 > u1
+    skips it). ``index`` (H, W) holds each pixel's point, -1 for none."""
+    inside = np.zeros(len(points), dtype=np.bool_)
+    for k in range(len(centres)):
+        u0, u1, v0, v1 = windows[k, 0], windows[k, 1], windows[k, 2], windows[k, 3]
+        cx, cy, cz = centres[k, 0], centres[k, 1], centres[k, 2]
+        rr = radii[k] * radii[k]
+        for v in range(v0, v1 + 1):
+            for u in range(u0, u1 + 1):
+                i = index[v, u]
+                if i < 0 or inside[i]:
+                    continue
+                dx = points[i, 0] - cx
+                dy = points[i, 1] - cy
+                dz = points[i, 2] - cz
+                if dx * dx + dy * dy + dz * dz <= rr:
+                    inside[i] = True
+    return inside

@@ -6,6 +6,7 @@ from numpy.typing import ArrayLike, NDArray
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import SE3
 from affordgrasp.io import CameraIntrinsics, PointCloud
+from affordgrasp.perception._kernels import inside_spheres_by_window
 
 
 def self_filter(
@@ -79,24 +80,28 @@ def _inside_by_pixels(
     index[v, u] = np.arange(len(points))
     if np.count_nonzero(index >= 0) != len(points):
         return None
-    inside = np.zeros(len(points), dtype=bool)
-    for c, r in zip(centres_camera, radii, strict=True):
+    windows = np.full((len(radii), 4), (1, 0, 0, 0), dtype=np.int64)  # u0 > u1: skipped
+    for k, (c, r) in enumerate(zip(centres_camera, radii, strict=True)):
         if c[2] + r <= 0:
             continue  # wholly behind the camera: it hides nothing
         near = c[2] - r
         if near <= 1e-3:
-            u0, u1, v0, v1 = 0, w - 1, 0, h - 1
-        else:
-            uc = intrinsics.fx * c[0] / c[2] + intrinsics.cx
-            vc = intrinsics.fy * c[1] / c[2] + intrinsics.cy
-            ru = intrinsics.fx * r * (1 + abs(c[0]) / c[2]) / near + 1
-            rv = intrinsics.fy * r * (1 + abs(c[1]) / c[2]) / near + 1
-            u0, u1 = int(max(np.floor(uc - ru), 0)), int(min(np.ceil(uc + ru), w - 1))
-            v0, v1 = int(max(np.floor(vc - rv), 0)), int(min(np.ceil(vc + rv), h - 1))
-            if u0 > u1 or v0 > v1:
-                continue
-        cand = index[v0 : v1 + 1, u0 : u1 + 1].ravel()
-        cand = cand[cand >= 0]
-        d = points[cand] - c.astype(np.float32)
-        inside[cand[np.einsum("ij,ij->i", d, d) <= np.float32(r * r)]] = True
-    return inside
+            windows[k] = (0, w - 1, 0, h - 1)
+            continue
+        uc = intrinsics.fx * c[0] / c[2] + intrinsics.cx
+        vc = intrinsics.fy * c[1] / c[2] + intrinsics.cy
+        ru = intrinsics.fx * r * (1 + abs(c[0]) / c[2]) / near + 1
+        rv = intrinsics.fy * r * (1 + abs(c[1]) / c[2]) / near + 1
+        windows[k] = (
+            max(np.floor(uc - ru), 0),
+            min(np.ceil(uc + ru), w - 1),
+            max(np.floor(vc - rv), 0),
+            min(np.ceil(vc + rv), h - 1),
+        )
+    return inside_spheres_by_window(
+        np.ascontiguousarray(points, dtype=np.float32),
+        index,
+        np.ascontiguousarray(centres_camera, dtype=np.float64),
+        np.ascontiguousarray(radii, dtype=np.float64),
+        windows,
+    )

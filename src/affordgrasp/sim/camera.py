@@ -163,6 +163,10 @@ class RGBDCamera:
         width, height: Image size, pixels (640 × 480 like a Kinect or Asus Xtion).
         noise: Depth noise model, or None for clean depth.
         depth_range: Returns outside (near, far), m, are 0 (no return), like a real sensor.
+        shadows: Draw the cell light's shadows in the colour image. Off by default: on the
+            software GL of these machines the shadow pass makes a frame 4x slower, and depth,
+            all that perception measures, is the same either way. ``render_overview`` keeps
+            them for pictures.
 
     A scene that has not moved since the last render (no body moved by more than ``STILL``,
     0.1 mm, nor turned by more than about 0.2 mrad: far below a pixel's footprint and the depth
@@ -181,8 +185,10 @@ class RGBDCamera:
         height: int = 480,
         noise: DepthNoise | None = None,
         depth_range: tuple[float, float] = (0.35, 4.5),
+        shadows: bool = False,
     ) -> None:
         self.model = model
+        self.shadows = bool(shadows)
         self.camera = camera
         self._cid = _camera_id(model, camera)
         if np.any(model.cam_sensorsize[self._cid] > 0):
@@ -223,17 +229,21 @@ class RGBDCamera:
 
     def _render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         r = self._renderer
-        r.update_scene(data, camera=self.camera)
+        self._update_scene(data)
         rgb = np.array(r.render(), dtype=np.uint8)
         r.enable_depth_rendering()
         try:
-            r.update_scene(data, camera=self.camera)
+            self._update_scene(data)
             depth = np.array(r.render(), dtype=np.float32)
         finally:
             r.disable_depth_rendering()
         near, far = self.depth_range
         depth[(depth < near) | (depth > far) | ~np.isfinite(depth)] = 0.0
         return rgb, depth
+
+    def _update_scene(self, data: mujoco.MjData) -> None:
+        self._renderer.update_scene(data, camera=self.camera)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
 
     def render_segmentation(self, data: mujoco.MjData) -> NDArray[np.int32]:
         """(H, W) int32 geom id seen at each pixel, −1 where no geom is seen."""
