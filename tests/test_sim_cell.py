@@ -247,6 +247,22 @@ def test_depth_of_a_cube_of_known_size_matches_its_pose() -> None:
     assert state.aabb_max[2] - cell.source_box.floor_z == pytest.approx(0.06, abs=2e-3)
 
 
+def test_shadows_change_only_the_colour_image() -> None:
+    """With the light's shadows the cube darkens the floor beside it; depth is identical."""
+    cell = Cell([_cube(0.03)])
+    cell.drop_objects(np.random.default_rng(2))
+    with (
+        RGBDCamera(cell.model, cell.camera) as plain,
+        RGBDCamera(cell.model, cell.camera, shadows=True) as shaded,
+    ):
+        rgb0, depth0 = plain.render(cell.data)
+        rgb1, depth1 = shaded.render(cell.data)
+    assert np.array_equal(depth0, depth1)
+    darker = rgb1.astype(int).sum(axis=2) < rgb0.astype(int).sum(axis=2) - 30
+    assert darker.sum() > 200, "no shadow drawn"
+    assert not (rgb1.astype(int).sum(axis=2) > rgb0.astype(int).sum(axis=2) + 30).any()
+
+
 def test_noise_model_keeps_holes_and_is_seeded() -> None:
     """Zero depth stays zero, the same seed gives the same noise, edge dropout hits edges."""
     depth = np.full((100, 100), 1.0, np.float32)

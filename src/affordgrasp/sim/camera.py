@@ -164,9 +164,9 @@ class RGBDCamera:
         noise: Depth noise model, or None for clean depth.
         depth_range: Returns outside (near, far), m, are 0 (no return), like a real sensor.
         shadows: Draw the cell light's shadows in the colour image. Off by default: on the
-            software GL of these machines the shadow pass makes a frame 4x slower, and depth,
-            all that perception measures, is the same either way. ``render_overview`` keeps
-            them for pictures.
+            software GL of these machines the shadow pass makes a colour image 3x slower (200
+            against 60 ms at 640 x 480), and depth, all that perception measures, is the same
+            either way. ``render_overview`` keeps them for pictures.
 
     A scene that has not moved since the last render (no body moved by more than ``STILL``,
     0.1 mm, nor turned by more than about 0.2 mrad: far below a pixel's footprint and the depth
