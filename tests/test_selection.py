@@ -140,25 +140,61 @@ def test_clearance_prefers_a_free_object_to_a_higher_covered_one() -> None:
 
 
 def test_clearance_turns_to_another_object_after_two_failures_on_one() -> None:
-    """Two failed grasps on a long plate (at spots 10 cm from the candidate, so outside the
-    spot radius) make the clearance policy take a lower, fresh object; one failure does not."""
+    """Two failed grasps on a long plate (at spots 10 cm along it from the candidate, so
+    outside the spot radius) make the clearance policy take a lower, fresh object; one failure
+    does not."""
     rng = np.random.default_rng(1)
-    plate = rng.uniform([0.50, -0.02, 0.84], [0.80, 0.02, 0.85], (600, 3))
-    other = rng.normal([0.62, 0.20, 0.83], [0.01, 0.03, 0.002], (150, 3))
+    plate = rng.uniform([0.63, -0.15, 0.84], [0.67, 0.15, 0.85], (600, 3))
+    other = rng.normal([0.55, 0.20, 0.83], [0.01, 0.03, 0.002], (150, 3))
     points = np.concatenate([plate, other]).astype(np.float32)
     labels = np.concatenate([np.full(600, 0), np.full(150, 1)]).astype(np.int32)
     seg = Segmentation(
         PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
         np.zeros(len(points), np.float32), np.array([0.1, 0.0, 1.7]),
     )  # fmt: skip
-    on_plate, fresh = grasp(0.65, 0.0, 0.85, segment=0), grasp(0.62, 0.20, 0.83, segment=1)
+    on_plate, fresh = grasp(0.65, 0.0, 0.85, segment=0), grasp(0.55, 0.20, 0.83, segment=1)
     memory = FailureMemory()
     context = SelectionContext(BOX, memory, seg)
     policy = ClearanceAware()
-    memory.record(grasp(0.55, 0.0, 0.85).T_robot_grasp, "missed")
+    memory.record(grasp(0.65, -0.10, 0.85).T_robot_grasp, "missed")
     assert policy.select([on_plate, fresh], context) is on_plate
-    memory.record(grasp(0.75, 0.0, 0.85).T_robot_grasp, "missed")
+    memory.record(grasp(0.65, 0.10, 0.85).T_robot_grasp, "missed")
     assert policy.select([on_plate, fresh], context) is fresh
+
+
+def test_clearance_skips_a_ridge_whose_object_widens_where_the_fingertips_land() -> None:
+    """A bracket lying as a tent (two legs sloping 8 cm out from a 3 cm high ridge): the
+    ridge is narrow, but the open fingertips would come down on the legs, so once a grasp has
+    failed on it the clearance policy does not take it again; the same ridge standing alone (a
+    plate on its edge) it still takes, and the tent it tries first."""
+    rng = np.random.default_rng(2)
+    floor = BOX.floor_z
+    t = rng.uniform(0, 1, 1500)
+    side = np.where(rng.uniform(size=1500) < 0.5, -1.0, 1.0)
+    tent = np.stack(
+        [0.65 + side * 0.08 * t, rng.uniform(-0.1, 0.1, 1500), floor + 0.03 * (1 - t)], axis=1
+    )
+    edge = np.stack(
+        [
+            rng.normal(0.65, 0.002, 400),
+            rng.uniform(-0.1, 0.1, 400),
+            rng.uniform(floor, floor + 0.03, 400),
+        ],
+        axis=1,
+    )
+    ridge = grasp(0.65, 0.0, floor + 0.025)
+    for points, taken in ((tent, False), (edge, True)):
+        pts = points.astype(np.float32)
+        seg = Segmentation(
+            PointCloud(pts, frame="robot"), np.zeros(len(pts), np.int32),
+            np.tile(np.float32([0, 0, 1]), (len(pts), 1)), np.zeros(len(pts), np.float32),
+            np.array([0.1, 0.0, 1.7]),
+        )  # fmt: skip
+        memory = FailureMemory()
+        context = SelectionContext(BOX, memory, seg)
+        assert ClearanceAware().select([ridge], context) is ridge  # the first try
+        memory.record(grasp(0.65, 0.08, floor + 0.025).T_robot_grasp, "missed")  # 8 cm along
+        assert (ClearanceAware().select([ridge], context) is ridge) == taken
 
 
 def test_clearance_skips_grasps_too_flat_for_the_fingers() -> None:

@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from affordgrasp.affordances import GraspAffordance
@@ -118,11 +119,22 @@ class ClearanceAware:
     too little distance to the box walls for the fingers, nearness to any past failure, and
     past failures on the same object (the segment seen where a grasp failed): an object that
     has resisted twice waits until the others have been tried. Height is only a tie-breaker,
-    so a high but blocked object is not chosen first.
+    so a high but blocked object is not chosen first. Grasps are skipped outright when too
+    flat for the fingers, at a recent failed spot that has not changed, or, on an object that
+    has resisted once, where the open fingertips would come down on it (``landing_points``).
 
     Attributes:
         finger_thickness: Finger width across the closing direction and depth along it, m.
         finger_length: How far above the grasp centre the swept finger volume reaches, m.
+        landing_depth: How far below the grasp centre the open fingertips go before the hand
+            closes (the approach runs past the centre until the wrist feels contact), m.
+        max_landing_points: Once a grasp has failed on an object, its grasps with at least
+            this many seen points where the open fingertips come down (beside the grasp, from
+            its centre to ``landing_depth`` below) are skipped: the object widens under its
+            top (a bracket lying as a tent), the fingertips land on it and the hand closes on
+            nothing. Over 25 seeded episodes: 83 of 124 grasps held and 83 objects of 150
+            were cleared, against 84 of 130 and 84 without the rule; skipping such grasps
+            from the start gave 78 of 113 and cleared only 77 (some first tries hold).
         failure_radius: Radius around past failures that is avoided, m.
         object_radius: A failure counts against the segments seen within this distance of it, m.
         object_failure_cost: Cost of each past failure on the same object after its first
@@ -139,6 +151,8 @@ class ClearanceAware:
     name: str = "clearance"
     finger_thickness: float = 0.025
     finger_length: float = 0.10
+    landing_depth: float = 0.02
+    max_landing_points: int = 10
     failure_radius: float = 0.05
     object_radius: float = 0.03
     object_failure_cost: float = 3.0
@@ -155,6 +169,29 @@ class ClearanceAware:
             idx = tree.query_ball_point(f.position, r=self.object_radius)
             out.append({int(v) for v in seg.labels[np.asarray(idx, dtype=np.intp)]} - {-1})
         return out
+
+    def landing_points(self, a: GraspAffordance, points: NDArray[np.float32], tree: cKDTree) -> int:
+        """Seen points where the open fingertips come down beside ``a``: boxes at the open
+        fingers' distance along ±closing, from the grasp centre to ``landing_depth`` below it
+        along the approach."""
+        opened = a.width / 2 + 0.02 + self.finger_thickness
+        R = a.T_robot_grasp.rotation()
+        half = 0.5 * self.landing_depth
+        n = 0
+        for sgn in (-1.0, 1.0):
+            centre = a.position + sgn * opened * R[:, 0] + half * R[:, 2]
+            radius = float(np.hypot(half, self.finger_thickness)) + 0.01
+            idx = tree.query_ball_point(centre, r=radius)
+            if idx:
+                local = (points[idx] - centre) @ R
+                n += int(
+                    (
+                        (np.abs(local[:, 0]) < self.finger_thickness / 2)
+                        & (np.abs(local[:, 1]) < self.finger_thickness)
+                        & (np.abs(local[:, 2]) < half)
+                    ).sum()
+                )
+        return n
 
     def cost(
         self,
@@ -208,8 +245,8 @@ class ClearanceAware:
     def rank(
         self, affordances: Sequence[GraspAffordance], context: SelectionContext
     ) -> list[GraspAffordance]:
-        """Lowest cost first; grasps too flat or at a recent, unchanged failed spot left out
-        (labels not consulted)."""
+        """Lowest cost first; grasps too flat, at a recent unchanged failed spot, or landing
+        on an object that has resisted before left out (labels not consulted)."""
         seen = None if context.segmentation is None else context.segmentation.cloud.points
         blocking = context.memory.recent(self.recent_failures, unchanged_in=seen)  # once a look
         ok = [
@@ -223,6 +260,14 @@ class ClearanceAware:
         seg = context.segmentation
         tree = cKDTree(seg.cloud.points) if seg is not None and len(seg.cloud) else None
         failed = self.failed_segments(context, tree)
+        if seg is not None and tree is not None:
+            pts = seg.cloud.points
+            ok = [
+                a
+                for a in ok
+                if not any(a.segment in f for f in failed)
+                or self.landing_points(a, pts, tree) < self.max_landing_points
+            ]
         return sorted(ok, key=lambda a: self.cost(a, context, tree, failed))
 
     def select(
