@@ -170,11 +170,16 @@ class ClearanceAware:
             out.append({int(v) for v in seg.labels[np.asarray(idx, dtype=np.intp)]} - {-1})
         return out
 
+    def opened(self, a: GraspAffordance) -> float:
+        """Distance along the closing direction from the grasp centre to the middle of each
+        open finger, m: half the grasp's width, 2 cm of clearance and ``finger_thickness``."""
+        return a.width / 2 + 0.02 + self.finger_thickness
+
     def landing_points(self, a: GraspAffordance, points: NDArray[np.float32], tree: cKDTree) -> int:
         """Seen points where the open fingertips come down beside ``a``: boxes at the open
         fingers' distance along ±closing, from the grasp centre to ``landing_depth`` below it
         along the approach."""
-        opened = a.width / 2 + 0.02 + self.finger_thickness
+        opened = self.opened(a)
         R = a.T_robot_grasp.rotation()
         half = 0.5 * self.landing_depth
         n = 0
@@ -205,7 +210,7 @@ class ClearanceAware:
         c = self.object_failure_cost * max(0, on_object - 1)
         seg = context.segmentation
         # Walls: the opened fingers need width/2 + thickness of room on both sides.
-        opened = a.width / 2 + 0.02 + self.finger_thickness
+        opened = self.opened(a)
         R = a.T_robot_grasp.rotation()
         tips = a.position + np.outer([-opened, opened], R[:, 0])
         wall = float(np.min(context.box.wall_distance(tips)))
