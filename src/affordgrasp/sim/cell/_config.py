@@ -7,6 +7,7 @@ import numpy as np
 
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
+from affordgrasp.sim._timestep import TIMESTEP
 
 # The source box: a standard 800 x 600 mm Euro container (inner 0.56 x 0.76 x 0.22 m) in
 # front of the robot, its long side across. ARMAR-6's hand and last wrist link reach ~30 cm
@@ -69,8 +70,8 @@ class CellConfig:
         head_camera_pitch_deg: Stand-in camera's downward pitch, ° (0 looks along +x).
         head_camera_fovy_deg: Stand-in camera's vertical field of view, °; 58° gives the team's
             intrinsics at 640 x 480 (fx = fy = 432.97 px), as the robot's head camera has.
-        timestep: Physics step, s: three to a 10 ms control tick. The objects' contacts take two
-            steps of 1/300 s as their time constant (the stiffest MuJoCo allows).
+        timestep: Physics step, s; by default the one the robot and the objects' contacts are
+            tuned for (1/300 s, three to a 10 ms control tick).
         cone: Friction cone; elliptic as the robot's hands were tuned with.
         impratio: Frictional-to-normal impedance ratio, as the robot's hands were tuned with.
         margin: Contact margin of the static cell geoms (tables, boxes, floor), m.
@@ -89,7 +90,7 @@ class CellConfig:
     head_camera_pos: tuple[float, float, float] = (0.205, 0.0, 1.73)
     head_camera_pitch_deg: float = 60.0
     head_camera_fovy_deg: float = 58.0
-    timestep: float = 1 / 300
+    timestep: float = TIMESTEP
     cone: Literal["pyramidal", "elliptic"] = "elliptic"
     impratio: float = 10.0
     margin: float = 0.0005

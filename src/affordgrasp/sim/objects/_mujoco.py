@@ -5,16 +5,17 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from affordgrasp.sim._timestep import TIMESTEP
 from affordgrasp.sim.objects._spec import ObjectSpec
 
 BODY_PREFIX = "obj/"
 
 # Contacts see each other 0.5 mm early (MuJoCo adds both geoms' margins: a pile rests ~1 mm apart).
 OBJECT_MARGIN = 0.0005
-# Stiff contacts (time constant two of the cell's 1/300 s timesteps, the least MuJoCo allows;
-# critically damped): a plate dropped 5 cm sinks ~1 mm on impact, where MuJoCo's default
-# (0.02, 1) lets thin walls sink through each other.
-CONTACT_SOLREF = (2 / 300, 1.0)
+# Stiff contacts (time constant two physics steps, the least MuJoCo allows; critically damped):
+# a plate dropped 5 cm sinks ~1 mm on impact, where MuJoCo's default (0.02, 1) lets thin walls
+# sink through each other.
+CONTACT_SOLREF = (2 * TIMESTEP, 1.0)
 
 _SHAPES = {
     "box": mujoco.mjtGeom.mjGEOM_BOX,

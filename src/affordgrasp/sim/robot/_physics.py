@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import mujoco
 
 from affordgrasp.errors import InputError
+from affordgrasp.sim._timestep import TIMESTEP
 
 
 @dataclass(frozen=True)
@@ -22,7 +23,7 @@ class PhysicsOptions:
         iterations: Main solver iterations.
     """
 
-    timestep: float = 1 / 300
+    timestep: float = TIMESTEP
     integrator: str = "implicitfast"
     cone: str = "elliptic"
     impratio: float = 10.0
