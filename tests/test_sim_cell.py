@@ -8,8 +8,10 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import json
+import warnings
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -245,6 +247,16 @@ def test_depth_of_a_cube_of_known_size_matches_its_pose() -> None:
     assert np.abs(np.abs(p_cube).max(axis=1) - 0.03).max() < 1e-3
     # It rests flat on the floor: the top 6 cm (+ contact gap) above it.
     assert state.aabb_max[2] - cell.source_box.floor_z == pytest.approx(0.06, abs=2e-3)
+
+
+def test_a_robot_cell_with_other_physics_options_compiles_without_warnings() -> None:
+    """The cell's timestep and cone are the robot's too: attaching it raises no MuJoCo
+    option conflict, and the compiled model has the cell's values."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cell = Cell([], config=CellConfig(robot=True, timestep=0.002, cone="pyramidal"))
+    assert cell.model.opt.timestep == pytest.approx(0.002)
+    assert cell.model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
 
 
 def test_shadows_change_only_the_colour_image() -> None:

@@ -194,6 +194,10 @@ def _attach_robot(spec: mujoco.MjSpec) -> None:
             "object-only cell with a stand-in head camera"
         ) from None
     robot_spec = robot.armar6_spec()
+    # The cell's options win on attach; the robot takes the same ones first, so a cell built
+    # with other physics settings than the robot's defaults has no conflict to warn about.
+    for name in ("timestep", "integrator", "cone", "impratio", "iterations", "jacobian"):
+        setattr(robot_spec.option, name, getattr(spec.option, name))
     # The robot's base sits at the world origin, so the world frame is the robot frame.
     frame = spec.worldbody.add_frame(name="cell/robot_base")
     frame.attach_body(robot_spec.worldbody.first_body(), ROBOT_PREFIX, "")
