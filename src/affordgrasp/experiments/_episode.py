@@ -225,23 +225,28 @@ def run_episode(
         # Lazily (the default): in the policy's order until one is executable; what the
         # policy ranks out is not labelled at all.
         rank = getattr(selection, "rank", None)
+        lazy = not cfg.label_all and rank is not None
         todo, rest = list(result.affordances), []
-        if not cfg.label_all and rank is not None:
+        if rank is not None and lazy:
             todo = rank(todo, context)
             ranked = {id(a) for a in todo}
             rest = [a for a in result.affordances if id(a) not in ranked]
-        labelled = (
-            label_affordances(
-                todo,
-                kinematics,
-                q_current={arm: robot.arm_joint_positions(arm) for arm in robot.arms},
-                obstacles=obstacles,
-                target_box=cell.target_box,
-                until=None if cfg.label_all or rank is None else is_executable,
-            )
-            + rest
+        done = label_affordances(
+            todo,
+            kinematics,
+            q_current={arm: robot.arm_joint_positions(arm) for arm in robot.arms},
+            obstacles=obstacles,
+            target_box=cell.target_box,
+            until=is_executable if lazy else None,
         )
-        chosen = selection.select(labelled, context)
+        labelled = done + rest
+        # A ranking policy selects the first executable affordance of its ranking
+        # (``SelectionPolicy``), where the lazy labelling stopped: no second ranking.
+        chosen = (
+            next((a for a in done if is_executable(a)), None)
+            if lazy
+            else selection.select(labelled, context)
+        )
         if on_look is not None:
             on_look(Look(labelled, seg, scene, rgb, chosen))
         if chosen is None or not chosen.labels or chosen.labels.get("arm") is None:
