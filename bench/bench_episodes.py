@@ -1,9 +1,9 @@
 """A campaign of episodes of the paper's protocol, summarised in the shape of its Fig. 4.
 
-Runs N seeded episodes (seeds 0..N-1) for each selection policy on the same seeds, in parallel
-worker processes, and prints per policy: grasp executions, successes and failures (totals and %),
-objects cleared, mean ± std per episode, wall time per episode, failure reasons, the paper's own
-rows, and the targets of issue 4 for the best policy:
+Runs N seeded episodes (seeds 0..N-1, or from --first-seed) for each selection policy on the same
+seeds, in parallel worker processes, and prints per policy: grasp executions, successes and
+failures (totals and %), objects cleared, mean ± std per episode, wall time per episode, failure
+reasons, the paper's own rows, and the targets of issue 4 for the best policy:
 
 - objects cleared >= 95%;
 - successful executions >= 75%;
@@ -12,8 +12,8 @@ rows, and the targets of issue 4 for the best policy:
 Every finished episode is written to ``--out`` at once (atomically), so a campaign stopped early
 still leaves its results; ``--report FILE`` prints the table again from such a file.
 
-    python bench/bench_episodes.py [--seeds 25] [--policies clearance highest] [--n-objects 6]
-        [--objects FILE ...] [--workers N] [--out bench-results/episodes.json]
+    python bench/bench_episodes.py [--seeds 25] [--first-seed 0] [--policies clearance highest]
+        [--n-objects 6] [--objects FILE ...] [--workers N] [--out bench-results/episodes.json]
     python bench/bench_episodes.py --report bench-results/episodes.json
 """
 
@@ -366,16 +366,30 @@ def format_report(doc: dict[str, Any]) -> str:
 
 
 def make_tasks(
-    seeds: int, policies: Sequence[str], n_objects: int, objects: Sequence[str]
+    seeds: int,
+    policies: Sequence[str],
+    n_objects: int,
+    objects: Sequence[str],
+    *,
+    first_seed: int = 0,
 ) -> list[Task]:
-    """Seed-major order, so both policies progress together and a stopped campaign is paired."""
+    """Seeds ``first_seed`` .. ``first_seed + seeds - 1`` in seed-major order, so both policies
+    progress together and a stopped campaign is paired."""
     objs = tuple(str(Path(o).resolve()) for o in objects)
-    return [Task(p, s, n_objects, objs) for s in range(seeds) for p in policies]
+    return [
+        Task(p, s, n_objects, objs) for s in range(first_seed, first_seed + seeds) for p in policies
+    ]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=25, help="episodes per policy, seeds 0..N-1")
+    ap.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="start the seeds here (held-out seeds for checking a change tuned on 0..N-1)",
+    )
     ap.add_argument("--policies", nargs="+", default=["clearance", "highest"])
     ap.add_argument("--n-objects", type=int, default=6, help="objects per episode (paper: 6)")
     ap.add_argument("--objects", nargs="*", default=[], help="user object files (OBJ/STL/URDF)")
@@ -390,14 +404,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     unknown = [p for p in args.policies if p not in policy_names()]
     missing = [o for o in args.objects if not Path(o).is_file()]
-    if unknown or missing or args.seeds < 1 or args.n_objects < 1 or args.workers < 1:
+    bad_counts = args.seeds < 1 or args.n_objects < 1 or args.workers < 1 or args.first_seed < 0
+    if unknown or missing or bad_counts:
         ap.error(
             f"unknown policies {unknown} (choose from {policy_names()}); missing object files "
-            f"{missing}; --seeds, --n-objects and --workers must be >= 1"
+            f"{missing}; --seeds, --n-objects and --workers must be >= 1, --first-seed >= 0"
         )
-    tasks = make_tasks(args.seeds, args.policies, args.n_objects, args.objects)
+    tasks = make_tasks(
+        args.seeds, args.policies, args.n_objects, args.objects, first_seed=args.first_seed
+    )
     meta = {
-        "seeds": list(range(args.seeds)),
+        "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
         "policies": list(args.policies),
         "n_objects": args.n_objects,
         "objects": list(tasks[0].objects),

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
 import trimesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
@@ -69,3 +70,19 @@ def test_an_episode_that_raises_is_recorded_and_the_campaign_goes_on(tmp_path: P
     assert (err["policy"], err["seed"]) == ("highest", 7)
     assert err["traceback"]
     assert "highest seed 7" in bench.format_report(doc)
+
+
+def test_first_seed_runs_held_out_seeds_and_bad_arguments_are_refused(tmp_path: Path) -> None:
+    """``--first-seed 25 --seeds 2`` makes the tasks of seeds 25 and 26 for every policy, in
+    seed-major order; a negative first seed is refused before anything runs."""
+    tasks = bench.make_tasks(2, ["clearance", "highest"], 6, [], first_seed=25)
+    assert [(t.seed, t.policy) for t in tasks] == [
+        (25, "clearance"),
+        (25, "highest"),
+        (26, "clearance"),
+        (26, "highest"),
+    ]
+    with pytest.raises(SystemExit) as refused:
+        bench.main(["--first-seed", "-1", "--out", str(tmp_path / "x.json")])
+    assert refused.value.code == 2  # argparse's usage error
+    assert not (tmp_path / "x.json").exists()

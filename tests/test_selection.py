@@ -23,10 +23,12 @@ from affordgrasp.selection import (
 BOX = BoxSpec(center=(0.62, 0.0, 0.91), size=(0.4, 0.56, 0.22))
 
 
-def grasp(x: float, y: float, z: float, *, segment: int = 0, ok: bool = True) -> GraspAffordance:
+def grasp(
+    x: float, y: float, z: float, *, segment: int = 0, ok: bool = True, width: float = 0.05
+) -> GraspAffordance:
     T = grasp_frame(np.array([x, y, z]), np.array([0, 0, -1.0]), np.array([1.0, 0, 0]))
     labels = {"reachable": ok, "collision_free": ok, "arm": "right" if ok else None}
-    return GraspAffordance(T, 0.05, segment, "oobb", 0.8, 10, 0, labels)
+    return GraspAffordance(T, width, segment, "oobb", 0.8, 10, 0, labels)
 
 
 def test_highest_takes_the_highest_executable_affordance() -> None:
@@ -198,12 +200,36 @@ def test_clearance_skips_a_ridge_whose_object_widens_where_the_fingertips_land()
 
 
 def test_clearance_skips_grasps_too_flat_for_the_fingers() -> None:
-    """A grasp 1.5 cm above the box floor (a plate lying flat) is not taken by the clearance
-    policy, which takes one 3 cm up instead; the paper's heuristic takes the higher either way."""
-    flat, low_but_ok = grasp(0.6, 0.0, BOX.floor_z + 0.015), grasp(0.7, 0.1, BOX.floor_z + 0.03)
+    """A 2 cm wide grasp 1.5 cm above the box floor (a bracket's leg lying flat) is not taken
+    by the clearance policy, which takes one 3 cm up instead; the paper's heuristic takes the
+    higher either way."""
+    flat = grasp(0.6, 0.0, BOX.floor_z + 0.015, width=0.02)
+    low_but_ok = grasp(0.7, 0.1, BOX.floor_z + 0.03)
     assert ClearanceAware().select([flat], SelectionContext(BOX)) is None
     assert ClearanceAware().select([flat, low_but_ok], SelectionContext(BOX)) is low_but_ok
     assert HighestFirst().select([flat], SelectionContext(BOX)) is flat
+
+
+def test_clearance_takes_low_grasps_that_close_around_the_whole_object() -> None:
+    """Low grasps wide enough to close around a whole object are kept: 5 cm wide at 1.6 cm
+    (a cable canal's two walls), 10 cm wide at 8 mm (a thick plate across its width); the same
+    heights narrower, or lower still, are skipped."""
+    floor = BOX.floor_z
+    canal = grasp(0.6, 0.0, floor + 0.016, width=0.05)
+    plate = grasp(0.6, 0.1, floor + 0.008, width=0.10)
+    for kept in (canal, plate):
+        assert ClearanceAware().select([kept], SelectionContext(BOX)) is kept
+    skipped = [
+        grasp(0.6, 0.0, floor + 0.016, width=0.03),  # one wall only
+        grasp(0.6, 0.1, floor + 0.008, width=0.06),  # not across the whole plate
+        grasp(0.6, 0.1, floor + 0.005, width=0.10),  # a plate too thin to hold
+    ]
+    for a in skipped:
+        assert ClearanceAware().select([a], SelectionContext(BOX)) is None
+    assert ClearanceAware(wide_grasps=()).select([canal, plate], SelectionContext(BOX)) is None
+    for bad in (((0.05, float("nan")),), ((0.05,),)):
+        with pytest.raises(InputError, match="wide_grasps"):
+            ClearanceAware(wide_grasps=bad)  # type: ignore[arg-type]
 
 
 def test_unknown_policy_names_are_refused_with_the_choices() -> None:

@@ -146,6 +146,14 @@ class ClearanceAware:
         min_grasp_height: Grasps whose centre is lower than this above the box floor are
             skipped, m: the fingers (2 cm thick) cannot close under so flat an object (a
             plate or a bracket's leg lying flat). In campaigns 3 of 27 such grasps held.
+            Grasps that close around a whole object are the exception (``wide_grasps``).
+        wide_grasps: (width, height) pairs, m: a grasp at least this wide (the fingers on
+            one side of the object, the thumb on the other) may go down to this height. On
+            25 seeds of the paper's heuristic, grasps 4 cm wide or more 1.5-2.2 cm up held
+            twice out of twice (cable canals closed around both walls), and grasps 8.5 cm
+            wide or more at least 7 mm up (plates 11 mm thick or more closed across their
+            width, which held 5 of 5 in the floating-hand probe at 15 mm) 4 of 7; narrower
+            ones as low held 3 of 27 (a bracket's leg, a thin plate's edge).
     """
 
     name: str = "clearance"
@@ -158,6 +166,35 @@ class ClearanceAware:
     object_failure_cost: float = 3.0
     recent_failures: int = 3
     min_grasp_height: float = 0.022
+    wide_grasps: tuple[tuple[float, float], ...] = ((0.04, 0.015), (0.085, 0.007))
+
+    def __post_init__(self) -> None:
+        pairs = []
+        bad = InputError(
+            "ClearanceAware.wide_grasps needs (width > 0, height >= 0) pairs in m, "
+            f"got {self.wide_grasps!r}"
+        )
+        for pair in self.wide_grasps:
+            try:
+                w, h = (float(v) for v in pair)
+            except (TypeError, ValueError):
+                raise bad from None
+            if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h >= 0):
+                raise bad
+            pairs.append((w, h))
+        object.__setattr__(self, "wide_grasps", tuple(pairs))
+        if not (np.isfinite(self.min_grasp_height) and self.min_grasp_height >= 0):
+            raise InputError(
+                f"ClearanceAware.min_grasp_height must be >= 0 m, got {self.min_grasp_height!r}"
+            )
+
+    def high_enough(self, a: GraspAffordance, floor_z: float) -> bool:
+        """The grasp is not too low for the hand to close (``min_grasp_height``,
+        ``wide_grasps``)."""
+        h = float(a.position[2]) - floor_z
+        if h >= self.min_grasp_height:
+            return True
+        return any(a.width >= w and h >= low for w, low in self.wide_grasps)
 
     def failed_segments(self, context: SelectionContext, tree: cKDTree | None) -> list[set[int]]:
         """For each past failure, the labels of the segments seen near it now."""
@@ -258,7 +295,7 @@ class ClearanceAware:
             a
             for a in affordances
             if nearest_failure_distance(a.position, blocking) >= self.failure_radius
-            and a.position[2] - context.box.floor_z >= self.min_grasp_height
+            and self.high_enough(a, context.box.floor_z)
         ]
         if not ok:
             return []
