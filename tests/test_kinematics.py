@@ -111,6 +111,29 @@ def test_home_is_free_and_a_hand_in_a_box_wall_collides(kin: ArmKinematics) -> N
     assert all(c.distance < 0 for c in contacts)
 
 
+def test_a_tolerance_adds_to_the_floors_own_allowance(kin: ArmKinematics) -> None:
+    """A top-down hand sunk 1.5 cm into the source box's floor collides; the floor's own
+    allowance (1 cm) does not cover it, a path tolerance of 1 cm on top of it does."""
+    box = DEFAULT_SOURCE_BOX
+    allowance = kin.config.floor_allowance
+    found = None
+    for z in np.arange(box.floor_z + 0.06, box.floor_z - 0.02, -0.002):
+        r = kin.solve_ik(
+            "right", _top_down((box.center[0], 0.0, float(z)), 90.0), q_seed=kin.home("right")
+        )
+        if not r.success:
+            continue
+        floor = [c for c in kin.collisions("right", r.q) if "floor" in c.geom2]
+        if floor and min(c.distance for c in floor) < -allowance - 0.004:
+            found = r.q, min(c.distance for c in floor)
+            break
+    assert found is not None, "no pose sinks the hand into the floor"
+    q, depth = found
+    assert depth > -allowance - 0.01
+    assert any("floor" in c.geom2 for c in kin.collisions("right", q))
+    assert not any("floor" in c.geom2 for c in kin.collisions("right", q, tolerance=0.01))
+
+
 def test_a_hand_inside_the_other_arm_is_a_self_collision(kin: ArmKinematics) -> None:
     """The right hand put where the left hand is (left arm at home) collides with the left arm."""
     T_left = kin.fk("left", kin.home("left"))

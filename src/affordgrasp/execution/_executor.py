@@ -142,9 +142,10 @@ class ExecutorConfig:
             further: the estimate from before the grasp stays then.
         release_time: Time the hand takes to open, and the wait after it.
         joint_tolerance: A move has arrived when every joint is this close to its target, rad.
-        path_tolerance: Once the hand has closed (or while recovering), planned paths may
-            overlap the known obstacles by this much, m: contact may have pushed the hand off
-            its planned pose, and the wrist sensor guards real contact.
+        path_tolerance: Once the hand has closed (or while recovering, and in the guarded
+            approach), planned paths may overlap the known obstacles by this much, m: contact
+            may have pushed the hand off its planned pose, and the wrist sensor guards real
+            contact.
         park_other_arm: When the idle arm is in the way of the grasp, lift or transport, move
             it to its park pose (``ArmKinematics.park``) first and back at the end: at home
             each hand is in the other arm's way over the boxes.
@@ -946,6 +947,7 @@ class GraspExecutor:
         q_goal: NDArray[np.float64] | None = None,
         s: NDArray[np.float64] | None = None,
         truncate_after: int | None = None,
+        tolerance: float | None = None,
     ) -> NDArray[np.float64]:
         """(N + 1, 8) joint positions: ``q_start``, then one IK solution per pose.
 
@@ -953,7 +955,8 @@ class GraspExecutor:
         line from ``q_start`` to ``q_goal`` at its path parameter ``s``, which keeps the arm's
         redundancy (elbow) on the planned branch; else seeded with the previous solution.
         Past pose index ``truncate_after`` a failing or colliding pose ends the path instead of
-        failing it.
+        failing it. ``tolerance``: overlaps with the known boxes allowed (default
+        ``_path_tolerance``).
         """
         kin = self.kinematics
         qs = [q_start]
@@ -976,7 +979,7 @@ class GraspExecutor:
                     ik.q,
                     q_other=q_other,
                     hand_closed=self._hand_closed,
-                    tolerance=self._path_tolerance(),
+                    tolerance=self._path_tolerance() if tolerance is None else tolerance,
                 )
                 if contacts:
                     problem = f"{what}: the path collides: {contacts[0]}"
@@ -1134,6 +1137,9 @@ class GraspExecutor:
         q_end_hint = q_start + (q_grasp - q_start) * (end / length)
         # The overshoot past the grasp centre is cut where the arm would touch a known box.
         last_needed = int(np.searchsorted(s * end, length - 1e-9))
+        # The approach is slow and guarded by the wrist sensor, which stops it on any contact:
+        # a path re-solved from the arm's present pose may overlap a box a little more than
+        # the labelled grasp did (``path_tolerance``); a low grasp's fingertips meet the floor.
         q_path = self._ik_path(
             _interpolate(T_start, T_end, s[1:]),
             q_start,
@@ -1141,6 +1147,7 @@ class GraspExecutor:
             q_goal=q_end_hint,
             s=s[1:],
             truncate_after=last_needed - 1,
+            tolerance=c.path_tolerance,
         )
         times = _constant_speed_times(s[: len(q_path)] * end, c.approach_speed, ramp=0.15)
         contact = {"hit": False}

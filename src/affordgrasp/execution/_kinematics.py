@@ -683,7 +683,8 @@ class ArmKinematics:
                 and thumb do not count.
             tolerance: Overlaps with the known boxes and tables shallower than this do not
                 count, m (a hand pushed off its planned pose by contact; the wrist sensor
-                guards real contact). Contacts with the robot itself always count.
+                guards real contact), box floors this much more than their own allowance.
+                Contacts with the robot itself always count.
             clearance: Extra distance, m (up to ``MAX_EXTRA_CLEARANCE``), below which geoms
                 count as colliding: room for a moving arm's tracking error.
         """
@@ -745,9 +746,10 @@ class ArmKinematics:
             if not (mine[g1] or mine[g2]):
                 continue
             dist = float(con.dist)
-            if (self._c_floor[g1] or self._c_floor[g2]) and dist > -self.config.floor_allowance:
-                continue
             slack = tolerance if (self._c_known[g1] or self._c_known[g2]) else 0.0
+            floor = self._c_floor[g1] or self._c_floor[g2]
+            if floor and dist > -self.config.floor_allowance - slack:
+                continue  # the floor's own allowance, and the tolerance on top of it
             if dist >= self.config.clearance + clearance - slack:
                 continue
             if not mine[g1]:
