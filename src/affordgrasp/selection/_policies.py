@@ -153,7 +153,10 @@ class ClearanceAware:
             twice out of twice (cable canals closed around both walls), and grasps 8.5 cm
             wide or more at least 7 mm up (plates 11 mm thick or more closed across their
             width, which held 5 of 5 in the floating-hand probe at 15 mm) 4 of 7; narrower
-            ones as low held 3 of 27 (a bracket's leg, a thin plate's edge).
+            ones as low held 3 of 27 (a bracket's leg, a thin plate's edge). With the
+            exception, on those seeds (0-24): 88 of 133 grasps held and 88 objects of 150
+            were cleared, against 83 of 124 and 83; on held-out seeds 25-49: 89 of 125 and
+            92, against 86 of 130 and 89.
     """
 
     name: str = "clearance"
