@@ -232,6 +232,22 @@ def test_clearance_takes_low_grasps_that_close_around_the_whole_object() -> None
             ClearanceAware(wide_grasps=bad)  # type: ignore[arg-type]
 
 
+def test_clearance_wants_narrow_grasps_higher() -> None:
+    """A 1.5 cm wide grasp (a bracket's standing leg between the fingers) 2.4 cm above the
+    floor is skipped, one 3 cm up is taken; a 5 cm wide grasp 2.4 cm up is taken."""
+    floor = BOX.floor_z
+    leg_low = grasp(0.6, 0.0, floor + 0.024, width=0.015)
+    leg_high = grasp(0.6, 0.0, floor + 0.03, width=0.015)
+    pipe = grasp(0.6, 0.1, floor + 0.024, width=0.05)
+    assert ClearanceAware().select([leg_low], SelectionContext(BOX)) is None
+    assert ClearanceAware().select([leg_high], SelectionContext(BOX)) is leg_high
+    assert ClearanceAware().select([pipe], SelectionContext(BOX)) is pipe
+    no_rule = ClearanceAware(narrow_grasps=(0.025, 0.0))
+    assert no_rule.select([leg_low], SelectionContext(BOX)) is leg_low
+    with pytest.raises(InputError, match="narrow_grasps"):
+        ClearanceAware(narrow_grasps=(-0.01, 0.02))
+
+
 def test_unknown_policy_names_are_refused_with_the_choices() -> None:
     """get_policy names the registered policies when asked for one that does not exist."""
     with pytest.raises(InputError, match=r"clearance.*highest|highest.*clearance"):

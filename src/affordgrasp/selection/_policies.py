@@ -157,6 +157,12 @@ class ClearanceAware:
             exception, on those seeds (0-24): 88 of 133 grasps held and 88 objects of 150
             were cleared, against 83 of 124 and 83; on held-out seeds 25-49: 89 of 125 and
             92, against 86 of 130 and 89.
+        narrow_grasps: (width, height), m: a grasp narrower than this (a thin wall or leg
+            between the fingers) needs to be this high: on a bracket's standing leg 2-3 cm
+            tall the thumb sweeps over its top. On seeds 0-24 narrow grasps 2.2-2.6 cm up
+            held 0 of 8, on seeds 25-49 1 of 5. With the rule, seeds 0-24: 91 of 125 held and
+            91 objects were cleared, against 90 of 130 and 90; seeds 25-49: 88 of 117 and 91,
+            against 89 of 120 and 92.
     """
 
     name: str = "clearance"
@@ -170,14 +176,15 @@ class ClearanceAware:
     recent_failures: int = 3
     min_grasp_height: float = 0.022
     wide_grasps: tuple[tuple[float, float], ...] = ((0.04, 0.015), (0.085, 0.007))
+    narrow_grasps: tuple[float, float] = (0.025, 0.026)
 
     def __post_init__(self) -> None:
         pairs = []
         bad = InputError(
-            "ClearanceAware.wide_grasps needs (width > 0, height >= 0) pairs in m, "
-            f"got {self.wide_grasps!r}"
+            "ClearanceAware.wide_grasps and narrow_grasps need (width > 0, height >= 0) "
+            f"pairs in m, got {self.wide_grasps!r} and {self.narrow_grasps!r}"
         )
-        for pair in self.wide_grasps:
+        for pair in (*self.wide_grasps, self.narrow_grasps):
             try:
                 w, h = (float(v) for v in pair)
             except (TypeError, ValueError):
@@ -185,7 +192,8 @@ class ClearanceAware:
             if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h >= 0):
                 raise bad
             pairs.append((w, h))
-        object.__setattr__(self, "wide_grasps", tuple(pairs))
+        object.__setattr__(self, "wide_grasps", tuple(pairs[:-1]))
+        object.__setattr__(self, "narrow_grasps", pairs[-1])
         if not (np.isfinite(self.min_grasp_height) and self.min_grasp_height >= 0):
             raise InputError(
                 f"ClearanceAware.min_grasp_height must be >= 0 m, got {self.min_grasp_height!r}"
@@ -193,9 +201,11 @@ class ClearanceAware:
 
     def high_enough(self, a: GraspAffordance, floor_z: float) -> bool:
         """The grasp is not too low for the hand to close (``min_grasp_height``,
-        ``wide_grasps``)."""
+        ``wide_grasps``, ``narrow_grasps``)."""
         h = float(a.position[2]) - floor_z
-        if h >= self.min_grasp_height:
+        narrow_width, narrow_height = self.narrow_grasps
+        need = narrow_height if a.width < narrow_width else self.min_grasp_height
+        if h >= max(need, self.min_grasp_height):
             return True
         return any(a.width >= w and h >= low for w, low in self.wide_grasps)
 
