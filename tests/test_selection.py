@@ -210,23 +210,22 @@ def test_clearance_skips_grasps_too_flat_for_the_fingers() -> None:
     assert HighestFirst().select([flat], SelectionContext(BOX)) is flat
 
 
-def test_clearance_takes_low_grasps_that_close_around_the_whole_object() -> None:
-    """Low grasps wide enough to close around a whole object are kept: 5 cm wide at 1.6 cm
-    (a cable canal's two walls), 10 cm wide at 8 mm (a thick plate across its width); the same
-    heights narrower, or lower still, are skipped."""
+def test_clearance_takes_a_low_grasp_across_a_whole_thick_plate() -> None:
+    """A 10 cm wide grasp 8 mm above the floor (across a thick plate) is kept; as low but
+    narrower, lower still, or a 5 cm wide grasp 1.6 cm up, it is skipped."""
     floor = BOX.floor_z
-    canal = grasp(0.6, 0.0, floor + 0.016, width=0.05)
     plate = grasp(0.6, 0.1, floor + 0.008, width=0.10)
-    for kept in (canal, plate):
-        assert ClearanceAware().select([kept], SelectionContext(BOX)) is kept
+    assert ClearanceAware().select([plate], SelectionContext(BOX)) is plate
     skipped = [
-        grasp(0.6, 0.0, floor + 0.016, width=0.03),  # one wall only
         grasp(0.6, 0.1, floor + 0.008, width=0.06),  # not across the whole plate
         grasp(0.6, 0.1, floor + 0.005, width=0.10),  # a plate too thin to hold
+        grasp(0.6, 0.0, floor + 0.016, width=0.05),  # around a low canal: 0 of 6 held
     ]
     for a in skipped:
         assert ClearanceAware().select([a], SelectionContext(BOX)) is None
-    assert ClearanceAware(wide_grasps=()).select([canal, plate], SelectionContext(BOX)) is None
+    canal_rule = ClearanceAware(wide_grasps=((0.04, 0.015), (0.085, 0.007)))
+    assert canal_rule.select([skipped[2]], SelectionContext(BOX)) is skipped[2]
+    assert ClearanceAware(wide_grasps=()).select([plate], SelectionContext(BOX)) is None
     for bad in (((0.05, float("nan")),), ((0.05,),)):
         with pytest.raises(InputError, match="wide_grasps"):
             ClearanceAware(wide_grasps=bad)  # type: ignore[arg-type]

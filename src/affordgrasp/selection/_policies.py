@@ -148,21 +148,18 @@ class ClearanceAware:
             plate or a bracket's leg lying flat). In campaigns 3 of 27 such grasps held.
             Grasps that close around a whole object are the exception (``wide_grasps``).
         wide_grasps: (width, height) pairs, m: a grasp at least this wide (the fingers on
-            one side of the object, the thumb on the other) may go down to this height. On
-            25 seeds of the paper's heuristic, grasps 4 cm wide or more 1.5-2.2 cm up held
-            twice out of twice (cable canals closed around both walls), and grasps 8.5 cm
-            wide or more at least 7 mm up (plates 11 mm thick or more closed across their
-            width, which held 5 of 5 in the floating-hand probe at 15 mm) 4 of 7; narrower
-            ones as low held 3 of 27 (a bracket's leg, a thin plate's edge). With the
-            exception, on those seeds (0-24): 88 of 133 grasps held and 88 objects of 150
-            were cleared, against 83 of 124 and 83; on held-out seeds 25-49: 89 of 125 and
-            92, against 86 of 130 and 89.
+            one side of the object, the thumb on the other) may go down to this height: a
+            plate 11 mm thick or more, closed across its whole width (the floating-hand
+            probe holds a 15 mm plate 5 of 5 times so, an 8 mm one 0 of 5). Such grasps 8.5
+            cm wide or more and at least 7 mm up held 4 of 7 for the paper's heuristic (25
+            seeds), narrower ones as low 3 of 27. A second pair for cable canals closed
+            around both walls (4 cm, 1.5 cm up) held 2 of 4 on seeds 0-24 and 0 of 6 on
+            held-out seeds 25-49, and was dropped.
         narrow_grasps: (width, height), m: a grasp narrower than this (a thin wall or leg
             between the fingers) needs to be this high: on a bracket's standing leg 2-3 cm
             tall the thumb sweeps over its top. On seeds 0-24 narrow grasps 2.2-2.6 cm up
-            held 0 of 8, on seeds 25-49 1 of 5. With the rule, seeds 0-24: 91 of 125 held and
-            91 objects were cleared, against 90 of 130 and 90; seeds 25-49: 88 of 117 and 91,
-            against 89 of 120 and 92.
+            held 0 of 8, on held-out seeds 25-49 1 of 5. With both rules, seeds 0-24: 89 of
+            121 grasps held and 89 objects of 150 were cleared; seeds 25-49: 88 of 112 and 91.
     """
 
     name: str = "clearance"
@@ -175,7 +172,7 @@ class ClearanceAware:
     object_failure_cost: float = 3.0
     recent_failures: int = 3
     min_grasp_height: float = 0.022
-    wide_grasps: tuple[tuple[float, float], ...] = ((0.04, 0.015), (0.085, 0.007))
+    wide_grasps: tuple[tuple[float, float], ...] = ((0.085, 0.007),)
     narrow_grasps: tuple[float, float] = (0.025, 0.026)
 
     def __post_init__(self) -> None:
