@@ -109,6 +109,19 @@ class HighestFirst:
         return next((a for a in self.rank(affordances, context) if is_executable(a)), None)
 
 
+def _length_pair(value: Sequence[float], name: str) -> tuple[float, float]:
+    """``value`` as a (width > 0, height >= 0) pair in m, or an error naming ``name``."""
+    try:
+        w, h = (float(v) for v in value)
+    except (TypeError, ValueError):
+        w = h = float("nan")
+    if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h >= 0):
+        raise InputError(
+            f"ClearanceAware.{name} needs (width > 0, height >= 0) pairs in m, got {value!r}"
+        )
+    return w, h
+
+
 @dataclass(frozen=True, kw_only=True)
 class ClearanceAware:
     """Ours: rank by how free the hand's path is, as the point cloud shows it.
@@ -176,21 +189,9 @@ class ClearanceAware:
     narrow_grasps: tuple[float, float] = (0.025, 0.026)
 
     def __post_init__(self) -> None:
-        pairs = []
-        bad = InputError(
-            "ClearanceAware.wide_grasps and narrow_grasps need (width > 0, height >= 0) "
-            f"pairs in m, got {self.wide_grasps!r} and {self.narrow_grasps!r}"
-        )
-        for pair in (*self.wide_grasps, self.narrow_grasps):
-            try:
-                w, h = (float(v) for v in pair)
-            except (TypeError, ValueError):
-                raise bad from None
-            if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h >= 0):
-                raise bad
-            pairs.append((w, h))
-        object.__setattr__(self, "wide_grasps", tuple(pairs[:-1]))
-        object.__setattr__(self, "narrow_grasps", pairs[-1])
+        wide = tuple(_length_pair(p, "wide_grasps") for p in self.wide_grasps)
+        object.__setattr__(self, "wide_grasps", wide)
+        object.__setattr__(self, "narrow_grasps", _length_pair(self.narrow_grasps, "narrow_grasps"))
         if not (np.isfinite(self.min_grasp_height) and self.min_grasp_height >= 0):
             raise InputError(
                 f"ClearanceAware.min_grasp_height must be >= 0 m, got {self.min_grasp_height!r}"
@@ -201,8 +202,10 @@ class ClearanceAware:
         ``wide_grasps``, ``narrow_grasps``)."""
         h = float(a.position[2]) - floor_z
         narrow_width, narrow_height = self.narrow_grasps
-        need = narrow_height if a.width < narrow_width else self.min_grasp_height
-        if h >= max(need, self.min_grasp_height):
+        need = self.min_grasp_height
+        if a.width < narrow_width:
+            need = max(need, narrow_height)
+        if h >= need:
             return True
         return any(a.width >= w and h >= low for w, low in self.wide_grasps)
 
