@@ -383,12 +383,15 @@ def make_tasks(
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=25, help="episodes per policy, seeds 0..N-1")
+    ap.add_argument(
+        "--seeds", type=int, default=25, help="episodes per policy: N seeds from --first-seed"
+    )
     ap.add_argument(
         "--first-seed",
         type=int,
         default=0,
-        help="start the seeds here (held-out seeds for checking a change tuned on 0..N-1)",
+        help="first seed (default 0; 25 with --seeds 25 checks a change tuned on 0..24 on "
+        "held-out seeds)",
     )
     ap.add_argument("--policies", nargs="+", default=["clearance", "highest"])
     ap.add_argument("--n-objects", type=int, default=6, help="objects per episode (paper: 6)")
