@@ -1,0 +1,38 @@
+"""The hand-capability benchmark: what the floating hand holds lying on a floor."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("mujoco")
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+
+import bench_hand as bench
+
+pytestmark = pytest.mark.sim
+
+
+def test_the_hand_holds_a_15mm_plate_lying_flat_and_no_4mm_one() -> None:
+    """Turned -15°, its TCP 3 cm over the floor, the hand lifts a 15 mm steel plate lying
+    flat; a 4 mm one it lifts at no tilt and height of a small grid (nothing gets under it)."""
+    assert bench.holds(bench.plate(0.015), 0.03, -15.0, 0.0)
+    thin = bench.plate(0.004)
+    for tilt in (-30.0, -15.0, 0.0):
+        for height in (0.01, 0.03, 0.05):
+            assert not bench.holds(thin, height, tilt, 0.0), (tilt, height)
+
+
+def test_the_table_names_the_thinnest_plate_held() -> None:
+    """A two-plate table: the thinnest plate held is the 15 mm one, not the 4 mm one."""
+    table = bench.hold_table(
+        [bench.plate(0.004), bench.plate(0.015)],
+        heights=(0.03,),
+        tilts_deg=(-15.0,),
+        offsets=(0.0,),
+    )
+    assert table == {"plate_4mm": {(-15.0, 0.03): 0}, "plate_15mm": {(-15.0, 0.03): 1}}
+    assert bench.thinnest_plate_held(table) == pytest.approx(0.015)
