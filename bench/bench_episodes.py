@@ -12,8 +12,9 @@ reasons, the paper's own rows, and the targets of issue 4 for the best policy:
 Every finished episode is written to ``--out`` at once (atomically), so a campaign stopped early
 still leaves its results; ``--report FILE`` prints the table again from such a file.
 
-    python bench/bench_episodes.py [--seeds 25] [--first-seed 0] [--policies clearance highest]
-        [--n-objects 6] [--objects FILE ...] [--workers N] [--out bench-results/episodes.json]
+    python bench/bench_episodes.py [--seeds 25] [--first-seed 0]
+        [--policies clearance thorough highest] [--n-objects 6] [--objects FILE ...]
+        [--workers N] [--out bench-results/episodes.json]
     python bench/bench_episodes.py --report bench-results/episodes.json
 """
 
@@ -393,7 +394,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="first seed (default 0; 25 with --seeds 25 checks a change tuned on 0..24 on "
         "held-out seeds)",
     )
-    ap.add_argument("--policies", nargs="+", default=["clearance", "highest"])
+    ap.add_argument("--policies", nargs="+", default=["clearance", "thorough", "highest"])
     ap.add_argument("--n-objects", type=int, default=6, help="objects per episode (paper: 6)")
     ap.add_argument("--objects", nargs="*", default=[], help="user object files (OBJ/STL/URDF)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)

@@ -349,7 +349,9 @@ def test_guarded_approach_stops_on_the_box_floor_and_then_misses(world: World) -
         T_robot_grasp=SE3.from_rotation_and_translation(T.rotation(), [*PIPE_XY, floor + 0.01])
     )
     executor = GraspExecutor(
-        world.robot, world.kinematics, config=ExecutorConfig(floor_clearance=-0.02)
+        world.robot,
+        world.kinematics,
+        config=ExecutorConfig(floor_clearance=-0.02, close_height=None),
     )
     q_initial = world.robot.arm_joint_positions(ARM)
     report, seen = _run_watching_contact(world, grasp, executor)
@@ -360,6 +362,27 @@ def test_guarded_approach_stops_on_the_box_floor_and_then_misses(world: World) -
     assert seen.max_force_change < 20.0, f"pressed with {seen.max_force_change:.1f} N"
     assert report.reason == "missed" and report.phase_reached == Phase.LIFT
     assert not report.aborted and report.outcome_hint == "failed"
+    _assert_recovered(world, report, q_initial)
+
+
+def test_a_grasp_low_over_the_floor_closes_with_the_tcp_close_height_up(world: World) -> None:
+    """With the source box emptied, a grasp 1 cm over its floor: the approach ends with the
+    TCP ``close_height`` (4 cm) over the floor, within 5 mm, touching nothing, so that the
+    closing fingers sweep along the floor; the hand then closes on nothing ("missed")."""
+    world.restore()
+    _lay_pipe(world.cell, world.cell.target_box.center[:2], target=True)
+    floor = world.cell.source_box.floor_z
+    T = world.grasp.T_robot_grasp
+    grasp = world.grasp.with_(
+        T_robot_grasp=SE3.from_rotation_and_translation(T.rotation(), [*PIPE_XY, floor + 0.01])
+    )
+    q_initial = world.robot.arm_joint_positions(ARM)
+    report, seen = _run_watching_contact(world, grasp, world.executor)
+    assert world.executor.config.close_height == pytest.approx(0.04)
+    assert seen.end is not None
+    assert seen.first_contact is None, f"touched {seen.touched}"
+    assert abs(seen.end[2] - (floor + 0.04)) <= 0.005, f"closed {seen.end[2] - floor:.3f} m up"
+    assert report.reason == "missed"
     _assert_recovered(world, report, q_initial)
 
 

@@ -19,6 +19,7 @@ from affordgrasp.execution import (
     grasp_variants,
     label_affordances,
 )
+from affordgrasp.execution._feasibility import LEVEL_BELOW, level_tilt_deg, tcp_pose_from_labels
 from affordgrasp.execution._kinematics import R_FLIP_Z, rotation_angle
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.selection import is_executable
@@ -160,6 +161,52 @@ def test_grasp_variants_keep_the_centre_and_turn_about_approach_and_palm_axes() 
         expected_y = np.array([0.0, -1.0 if flipped else 1.0, 0.0])
         np.testing.assert_allclose(R_rel[:, 1], expected_y, atol=1e-12)
         assert np.rad2deg(np.arccos(np.clip(abs(R_rel[2, 2]), -1, 1))) == pytest.approx(tilt)
+
+
+def _turned_about_y(T: SE3, deg: float) -> SE3:
+    a = np.deg2rad(deg)
+    R_y = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    return SE3.from_rotation_and_translation(T.rotation() @ R_y, T.translation)
+
+
+def test_level_variants_measure_their_tilt_from_the_horizontal() -> None:
+    """An affordance leant 12° by its normals: with ``level`` each variant (flipped or not)
+    stands at its tilt from level, about the same palm axis, at the same centre; without,
+    the tilts add to the lean."""
+    T = _turned_about_y(_top_down((0.6, 0.0, 0.82), 30.0), 12.0)
+    assert level_tilt_deg(T.rotation()) == pytest.approx(12.0)
+    for V, flipped, tilt in grasp_variants(T, (-15.0, 0.0), level=True):
+        np.testing.assert_allclose(V.translation, T.translation)
+        R_rel = T.rotation().T @ V.rotation()
+        expected_y = np.array([0.0, -1.0 if flipped else 1.0, 0.0])
+        np.testing.assert_allclose(R_rel[:, 1], expected_y, atol=1e-12)
+        assert level_tilt_deg(V.rotation()) == pytest.approx(tilt, abs=1e-9)
+    unlevelled = grasp_variants(T, (-15.0,))[0][0]
+    assert level_tilt_deg(unlevelled.rotation()) == pytest.approx(-3.0)
+
+
+def test_labels_take_low_grasps_at_their_tilt_from_level_and_high_ones_from_the_affordance(
+    kin: ArmKinematics,
+) -> None:
+    """The same leant affordance, 1.5 cm over the source box's floor and 12 cm over it: the
+    low one's chosen TCP stands at the labelled tilt from level, the high one's at the
+    labelled tilt plus the lean (or minus it, turned 180°)."""
+    floor = DEFAULT_SOURCE_BOX.floor_z
+    for height, levelled in ((0.015, True), (0.12, False)):
+        assert (height < LEVEL_BELOW) is levelled
+        T = _turned_about_y(_top_down((0.6, -0.1, floor + height), 90.0), 12.0)
+        a = GraspAffordance(T, width=0.04)
+        (out,) = label_affordances(
+            [a], kin, q_current={arm: kin.home(arm) for arm in ("right", "left")}, arms=("right",)
+        )
+        arm = out.labels["arm"]
+        assert arm is not None, out.labels["reason"]
+        T_tcp = tcp_pose_from_labels(out, arm)
+        assert T_tcp is not None
+        tilt = out.labels["tilt_deg"]
+        lean = -12.0 if out.labels["flipped"] else 12.0
+        expected = tilt if levelled else tilt + lean
+        assert level_tilt_deg(T_tcp.rotation()) == pytest.approx(expected, abs=0.01)
 
 
 def _affordance(

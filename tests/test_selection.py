@@ -247,6 +247,25 @@ def test_clearance_wants_narrow_grasps_higher() -> None:
         ClearanceAware(narrow_grasps=(-0.01, 0.02))
 
 
+def test_thorough_takes_the_low_grasps_clearance_skips_and_ranks_like_it() -> None:
+    """``thorough`` takes a bracket's leg lying 1.5 cm up and a standing leg 1.2 cm up that
+    ``clearance`` skips, not one 5 mm up; among grasps both take, it picks the same one."""
+    floor = BOX.floor_z
+    thorough, clearance = get_policy("thorough"), get_policy("clearance")
+    assert thorough.name == "thorough"
+    flat_leg = grasp(0.6, 0.0, floor + 0.015, width=0.02)
+    standing_leg = grasp(0.6, 0.0, floor + 0.012, width=0.015)
+    too_low = grasp(0.6, 0.0, floor + 0.005, width=0.02)
+    for a in (flat_leg, standing_leg):
+        assert clearance.select([a], SelectionContext(BOX)) is None
+        assert thorough.select([a], SelectionContext(BOX)) is a
+    assert thorough.select([too_low], SelectionContext(BOX)) is None
+    both = [grasp(0.6, 0.0, floor + 0.05), grasp(0.7, 0.1, floor + 0.08)]
+    assert thorough.select(both, SelectionContext(BOX)) is clearance.select(
+        both, SelectionContext(BOX)
+    )
+
+
 def test_unknown_policy_names_are_refused_with_the_choices() -> None:
     """get_policy names the registered policies when asked for one that does not exist."""
     with pytest.raises(InputError, match=r"clearance.*highest|highest.*clearance"):

@@ -10,7 +10,9 @@
   pre-pose (the grasp lifted by ``prepose_offset`` along z).
 - APPROACH: guarded move at low speed towards the grasp centre; it stops when the wrist
   force changes by ``contact_force`` from its reading at the start of the move, or at the
-  grasp centre plus ``approach_overshoot`` (then the hand closes anyway).
+  grasp centre plus ``approach_overshoot`` (then the hand closes anyway). A grasp lower than
+  ``close_height`` over a box's floor stops with the TCP that high: the closing fingers reach
+  about 5 cm below the TCP and then sweep along the floor under the object's sides.
 - CLOSE: the hand closure is ramped (the predefined grasp trajectory) until the fingers stop.
 - LIFT: straight up; a hand that closed on nothing is empty, and the grasp "missed".
 - TRANSPORT: a VMP (fitted once to a lift-carry-lower demonstration) from the lift to above
@@ -114,6 +116,14 @@ class ExecutorConfig:
         approach_overshoot: How far past the grasp centre the approach may go before closing.
         floor_clearance: The approach never takes the TCP lower than this above the floor of
             the box it is in (negative: it aims below the floor, and only the force stops it).
+        close_height: The approach to a grasp whose centre is lower than this over the floor
+            of the box it is in ends with the TCP this high (or on contact before), m; None:
+            down to the grasp centre plus ``approach_overshoot``, like any grasp. The hand
+            alone (``bench/bench_hand.py``), turned -15°, lifted a 12 mm plate lying flat,
+            both ways round a bracket's 2.3 cm standing leg, a cable canal and a 3 cm pipe
+            with its TCP 4 cm up, 3 of 3 offsets each; closing 1 cm up (where a guarded
+            approach to such a grasp stops on the floor) it lifted 1, 3 and 0 of 3 of the
+            plate and the bracket's two ways round.
         contact_force: Change of the wrist force (N) from its reading at the start of the
             approach that counts as contact.
         collision_force: Change of the wrist force (N) during a free move that counts as an
@@ -165,6 +175,7 @@ class ExecutorConfig:
     approach_speed: float = 0.04
     approach_overshoot: float = 0.03
     floor_clearance: float = 0.006
+    close_height: float | None = 0.04
     contact_force: float = 4.0
     collision_force: float = 30.0
     close_time: float = 0.6
@@ -237,6 +248,10 @@ class ExecutorConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise InputError(f"ExecutorConfig.{name} must be >= 0, got {v}")
+        if self.close_height is not None and not (
+            np.isfinite(self.close_height) and self.close_height >= 0
+        ):
+            raise InputError(f"ExecutorConfig.close_height must be None or >= 0 m, got {self}")
         if not (np.isfinite(self.floor_clearance) and self.floor_clearance >= -0.05):
             raise InputError(f"ExecutorConfig.floor_clearance must be >= -0.05 m, got {self}")
         if not 0 < self.empty_closure <= 1:
@@ -511,7 +526,7 @@ class GraspExecutor:
             plan = self._plan(affordance, obstacles, target_box)
             self._pre_pose(plan)
             self._enter(Phase.APPROACH)
-            contact = self._approach(plan)
+            contact = self._approach(plan, close_height=c.close_height)
             self._enter(Phase.CLOSE)
             self._hand_closed = True
             self._close()
@@ -854,6 +869,7 @@ class GraspExecutor:
                 tilts_deg=(0.0,),
                 flips=False,
                 lift_height=c.lift_height,
+                level=False,
             )
             if not plan.feasible:
                 plan = None
@@ -1100,8 +1116,10 @@ class GraspExecutor:
             )
             self._follow(traj, guard=self._collision_guard("descending to the pre-pose"))
 
-    def _approach(self, plan: GraspPlan) -> bool:
-        """Guarded move towards the grasp; True when it stopped on contact."""
+    def _approach(self, plan: GraspPlan, *, close_height: float | None = None) -> bool:
+        """Guarded move towards the grasp; True when it stopped on contact. A grasp lower
+        than ``close_height`` over the floor ends with the TCP that high (see
+        ``ExecutorConfig.close_height``); None for a palm that must press (pulls)."""
         c = self.config
         kin = self.kinematics
         self._hold(0.15)  # let the arm come to rest: a clean force reading to compare with
@@ -1124,6 +1142,10 @@ class GraspExecutor:
             # Never drive the TCP into the floor of the box if the contact went unnoticed.
             floor_limit = (p_start[2] - (box.floor_z + c.floor_clearance)) / -direction[2]
             end = min(end, max(floor_limit, length))
+            if close_height is not None:
+                low = (p_start[2] - (box.floor_z + close_height)) / -direction[2]
+                if low < length:
+                    end = min(end, max(low, 0.0))
         T_end = SE3.from_rotation_and_translation(
             plan.T_robot_tcp_grasp.rotation(), p_start + end * direction
         )

@@ -86,21 +86,62 @@ def prepose_of(T_robot_tcp: SE3, offset: float) -> SE3:
     )
 
 
+def _turn_about_y(deg: float) -> NDArray[np.float64]:
+    a = np.deg2rad(deg)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def level_tilt_deg(R_robot_tcp: NDArray[np.float64]) -> float | None:
+    """How far the TCP is turned about its y axis from level, degrees: the angle of its
+    closing axis (x) below the horizontal, in the sense of ``grasp_variants``' tilts (a
+    top-down TCP tilted by ``t`` has ``t``). None when the y axis is too steep for it to mean
+    anything (more than 60° from horizontal)."""
+    x_z, z_z = float(R_robot_tcp[2, 0]), float(R_robot_tcp[2, 2])
+    if np.hypot(x_z, z_z) < 0.5:
+        return None
+    return float(np.degrees(np.arctan2(x_z, -z_z)))
+
+
 def grasp_variants(
-    T_robot_grasp: SE3, tilts_deg: Sequence[float] = DEFAULT_TILTS_DEG
+    T_robot_grasp: SE3, tilts_deg: Sequence[float] = DEFAULT_TILTS_DEG, *, level: bool = False
 ) -> list[tuple[SE3, bool, float]]:
-    """(TCP pose, flipped, tilt in degrees) ways to take a grasp, in order of preference."""
+    """(TCP pose, flipped, tilt in degrees) ways to take a grasp, in order of preference.
+
+    With ``level``, each tilt is measured from level (the robot's horizontal) instead of from
+    the affordance's own pose: the affordance is first turned about its y axis until its
+    closing axis is horizontal. For a grasp low over a floor what the fingers meet depends on
+    how the hand stands to the floor, not to the object's seen normals (which lean the
+    extracted approach by up to ``ExtractorConfig.max_tilt_deg``)."""
     R = T_robot_grasp.rotation()
     p = T_robot_grasp.translation
     out = []
     for tilt in tilts_deg:
-        a = np.deg2rad(tilt)
-        c, s = np.cos(a), np.sin(a)
-        R_tilt = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # about the TCP's y
         for flipped in (False, True):
-            R_tcp = R @ (R_FLIP_Z if flipped else np.eye(3)) @ R_tilt
+            R_f = R @ (R_FLIP_Z if flipped else np.eye(3))
+            turn = float(tilt)
+            own = level_tilt_deg(R_f) if level else None
+            if own is not None:
+                turn = float(tilt) - own
+            R_tcp = R_f @ _turn_about_y(turn)
             out.append((SE3.from_rotation_and_translation(R_tcp, p), flipped, float(tilt)))
     return out
+
+
+# Grasps whose centre is lower than this above a known box's floor take their tilts from level
+# (``grasp_variants(level=True)``), m. Over 50 seeded episodes, grasps below 3 cm held 9 of 54
+# times when the hand stood level (often an approach leant +15° by the object's normals, then
+# turned -15°) and 37 of 86 when it stood at -15° from level; grasps higher up held about
+# equally at every tilt.
+LEVEL_BELOW = 0.03
+
+
+def _low_over_floor(kinematics: ArmKinematics, p: NDArray[np.float64]) -> bool:
+    """The point ``p`` (3,) lies over a known box's floor, less than ``LEVEL_BELOW`` above it."""
+    for box in kinematics.boxes.values():
+        if box.contains(np.array([[p[0], p[1], box.center[2]]]))[0]:
+            return bool(p[2] - box.floor_z < LEVEL_BELOW)
+    return False
 
 
 # Height above a box's rim at which the hand moves freely (ExecutorConfig.safe_height).
@@ -345,6 +386,7 @@ def plan_grasp(
     obstacles: SeenObstacles | None = None,
     segment: int = -1,
     lift_height: float = 0.22,
+    level: bool | None = None,
 ) -> GraspPlan:
     """The best way for ``arm`` to take the grasp at ``T_robot_grasp`` (see the module doc).
 
@@ -368,11 +410,18 @@ def plan_grasp(
         segment: The grasped object's segment label in ``obstacles`` (-1: unknown).
         lift_height: How far the executor lifts the object, m: the lifted pose must be
             reachable and clear of the robot too.
+        level: Measure the tilts from level (``grasp_variants``); default: when the grasp
+            is less than ``LEVEL_BELOW`` above a known box's floor. False for a TCP pose that
+            is already turned (a labelled plan taken again).
     """
     if not (np.isfinite(prepose_offset) and prepose_offset >= 0):
         raise InputError(f"prepose_offset must be >= 0 m, got {prepose_offset}")
     q_cur = np.asarray(q_current, dtype=np.float64)
-    variants = [v for v in grasp_variants(T_robot_grasp, tilts_deg) if flips or not v[1]]
+    if level is None:
+        level = _low_over_floor(kinematics, T_robot_grasp.translation)
+    variants = [
+        v for v in grasp_variants(T_robot_grasp, tilts_deg, level=level) if flips or not v[1]
+    ]
     # The hand and last wrist link are rigid in the TCP frame: a pose where they hit a box
     # collides whatever the arm does, and costs no IK to rule out.
     free: list[tuple[SE3, SE3, bool, float, float]] = []
@@ -642,6 +691,7 @@ def tcp_pose_from_labels(affordance: GraspAffordance, arm: Arm) -> SE3 | None:
 
 __all__ = [
     "DEFAULT_TILTS_DEG",
+    "LEVEL_BELOW",
     "SAFE_HEIGHT",
     "GraspPlan",
     "SeenObstacles",
@@ -649,6 +699,7 @@ __all__ = [
     "find_place_pose",
     "grasp_variants",
     "label_affordances",
+    "level_tilt_deg",
     "place_candidates",
     "plan_grasp",
     "prepose_of",
@@ -723,6 +774,7 @@ def plan_pull(
             tilts_deg=(0.0,),
             flips=False,
             lift_height=0.0,
+            level=False,
         )
         if not press.feasible:
             continue

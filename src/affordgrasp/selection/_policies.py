@@ -173,6 +173,9 @@ class ClearanceAware:
             tall the thumb sweeps over its top. On seeds 0-24 narrow grasps 2.2-2.6 cm up
             held 0 of 8, on held-out seeds 25-49 1 of 5. With both rules, seeds 0-24: 89 of
             121 grasps held and 89 objects of 150 were cleared; seeds 25-49: 88 of 112 and 91.
+            Since low grasps close with the TCP 4 cm up (``ExecutorConfig.close_height``):
+            89 of 115 and 90; 90 of 111 and 94. The ``thorough`` policy lowers both rules to
+            1 cm.
     """
 
     name: str = "clearance"
@@ -331,5 +334,17 @@ class ClearanceAware:
         return next((a for a in self.rank(affordances, context) if is_executable(a)), None)
 
 
+def thorough() -> ClearanceAware:
+    """``clearance`` that also takes the low grasps it skips: down to 1 cm over the floor, and
+    thin walls from 1 cm up (``min_grasp_height`` and ``narrow_grasps``). Since low grasps close
+    with the TCP 4 cm up (``ExecutorConfig.close_height``) their fingers sweep the floor, and
+    brackets, cable canals and thick plates lying flat are held. It clears more and fails more:
+    over seeds 0-24, 104 of 154 grasps held and 105 objects of 150 were cleared (``clearance``
+    89 of 115 and 90); over held-out seeds 25-49, 97 of 136 and 99 (``clearance`` 90 of 111 and
+    94)."""
+    return ClearanceAware(name="thorough", min_grasp_height=0.01, narrow_grasps=(0.025, 0.01))
+
+
 register_policy("highest", HighestFirst)
 register_policy("clearance", ClearanceAware)
+register_policy("thorough", thorough)
