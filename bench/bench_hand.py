@@ -13,9 +13,10 @@ Part 2, ``--census N``: the settled scenes of seeds 0..N-1, built as ``run_episo
 them. Simulator ground truth, used here only to count: plates lying flat (their box's height
 under ``--flat`` thickness) that are thinner than the thinnest plate the hand held in part 1.
 No one-hand grasp lifts those: nothing gets under a rigid plate on a flat floor, and pushing
-it against a wall does not tilt it (the wall's push acts below the plate's top, the hand's
-friction at its top, so their moment presses the far end down). Only luck (another object
-pushed under it) or a second hand lifts them.
+it against a wall does not tilt it (to tilt, its end at the wall would have to rise, and the
+only push that could raise it, the wall's, acts no higher than the hand's pull on the plate's
+top: together they press that end down). Only luck (another object pushed under it) or a
+second hand lifts them.
 
     python bench/bench_hand.py [--census 25]
 """
