@@ -10,7 +10,9 @@ The hand's TCP may take a grasp in more than one way: closing has no sign, so th
 axis (the TCP's y, a held cylinder's axis), so small turns about it keep the grasp. Both are
 tried (in the order of ``DEFAULT_TILTS_DEG``, -15° first), because ARMAR-6's hand and last
 wrist link lie flat, ~40 cm long, at the height of a top-down grasp: deep in a box many poses
-only fit turned or tilted, and a slightly turned hand holds low objects better.
+only fit turned or tilted, and a slightly turned hand holds low objects better. For a grasp
+less than ``LEVEL_BELOW`` over a box's floor the tilts are measured from level, not from the
+extracted approach (``grasp_variants(level=True)``).
 
 Objects are not in the self-model, but the head camera sees them: with ``SeenObstacles`` (the
 segmented cloud of the box) a grasp is also not collision-free when the hand, moving down from
