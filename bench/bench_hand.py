@@ -36,6 +36,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco
 
+from affordgrasp.execution import grasp_variants
 from affordgrasp.geometry import SE3
 from affordgrasp.sim import robot
 from affordgrasp.sim.objects import MATERIALS, ObjectSpec, Part, add_object
@@ -124,9 +125,9 @@ def holds(
     model = spec.compile()
     data = mujoco.MjData(model)
     hand = [model.actuator(a).id for a in robot.LAYOUT.hand_actuators(side)]
-    a = np.deg2rad(tilt_deg)
-    R_tilt = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
-    R = R_TOP_DOWN @ R_tilt
+    # The tilt as the feasibility labels turn a grasp: about the TCP's y (palm width).
+    top_down = SE3.from_rotation_and_translation(R_TOP_DOWN, np.zeros(3))
+    R = grasp_variants(top_down, (tilt_deg,))[0][0].rotation()
 
     def tcp(z: float) -> np.ndarray:
         return robot.floating_hand_ctrl(SE3.from_rotation_and_translation(R, [offset, 0.0, z]))

@@ -336,18 +336,24 @@ def test_guarded_approach_stops_within_5mm_of_touching_the_object(world: World) 
     assert report.placed, report.detail
 
 
+def _low_grasp_over_an_empty_box(world: World) -> GraspAffordance:
+    """The world restored, its pipe moved to the target box, and the pipe's grasp turned into
+    one 1 cm over the emptied source box's floor."""
+    world.restore()
+    _lay_pipe(world.cell, world.cell.target_box.center[:2], target=True)
+    floor = world.cell.source_box.floor_z
+    T = world.grasp.T_robot_grasp
+    return world.grasp.with_(
+        T_robot_grasp=SE3.from_rotation_and_translation(T.rotation(), [*PIPE_XY, floor + 0.01])
+    )
+
+
 def test_guarded_approach_stops_on_the_box_floor_and_then_misses(world: World) -> None:
     """With the source box emptied, a grasp 1 cm over its floor, aiming 2 cm into it, touches
     the floor and stops within 5 mm of that first contact (by force, or where the self-model
     says the arm would hit the box), pressing with less than 20 N; the hand closes on nothing
     and the robot reports "missed"."""
-    world.restore()
-    _lay_pipe(world.cell, world.cell.target_box.center[:2], target=True)
-    floor = world.cell.source_box.floor_z
-    T = world.grasp.T_robot_grasp
-    grasp = world.grasp.with_(
-        T_robot_grasp=SE3.from_rotation_and_translation(T.rotation(), [*PIPE_XY, floor + 0.01])
-    )
+    grasp = _low_grasp_over_an_empty_box(world)
     executor = GraspExecutor(
         world.robot,
         world.kinematics,
@@ -369,13 +375,8 @@ def test_a_grasp_low_over_the_floor_closes_with_the_tcp_close_height_up(world: W
     """With the source box emptied, a grasp 1 cm over its floor: the approach ends with the
     TCP ``close_height`` (4 cm) over the floor, within 5 mm, touching nothing, so that the
     closing fingers sweep along the floor; the hand then closes on nothing ("missed")."""
-    world.restore()
-    _lay_pipe(world.cell, world.cell.target_box.center[:2], target=True)
+    grasp = _low_grasp_over_an_empty_box(world)
     floor = world.cell.source_box.floor_z
-    T = world.grasp.T_robot_grasp
-    grasp = world.grasp.with_(
-        T_robot_grasp=SE3.from_rotation_and_translation(T.rotation(), [*PIPE_XY, floor + 0.01])
-    )
     q_initial = world.robot.arm_joint_positions(ARM)
     report, seen = _run_watching_contact(world, grasp, world.executor)
     assert world.executor.config.close_height == pytest.approx(0.04)

@@ -892,17 +892,10 @@ class GraspExecutor:
             )
         return plan
 
-    def _box_under(self, p: NDArray[np.float64]) -> BoxSpec | None:
-        """The known box whose footprint holds the point ``p`` (3,), if any."""
-        for box in self.kinematics.boxes.values():
-            if box.contains(np.array([[p[0], p[1], box.center[2]]]))[0]:
-                return box
-        return None
-
     def _safe_z(self, p: NDArray[np.float64]) -> float:
         """Lowest TCP height at which the hand (and what it holds) moves freely over the
         point ``p``, m."""
-        box = self._box_under(p)
+        box = self.kinematics.box_under(p)
         if box is None:
             return -np.inf
         return box.top_z + self.config.safe_height + (self._hang if self._hand_closed else 0.0)
@@ -923,7 +916,7 @@ class GraspExecutor:
         the TCP from one camera frame taken with the object lifted (``look_after_lift``)."""
         T_tcp = self.kinematics.fk(self._arm, self._q())
         p = T_tcp.translation
-        box = self._box_under(p)
+        box = self.kinematics.box_under(p)
         if box is None:
             return
         frame = self.robot.capture()
@@ -1137,7 +1130,7 @@ class GraspExecutor:
             return False
         direction /= length
         end = length + c.approach_overshoot
-        box = self._box_under(p_grasp)
+        box = self.kinematics.box_under(p_grasp)
         if box is not None and direction[2] < -1e-6:
             # Never drive the TCP into the floor of the box if the contact went unnoticed.
             floor_limit = (p_start[2] - (box.floor_z + c.floor_clearance)) / -direction[2]

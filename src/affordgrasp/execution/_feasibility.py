@@ -140,10 +140,8 @@ LEVEL_BELOW = 0.03
 
 def _low_over_floor(kinematics: ArmKinematics, p: NDArray[np.float64]) -> bool:
     """The point ``p`` (3,) lies over a known box's floor, less than ``LEVEL_BELOW`` above it."""
-    for box in kinematics.boxes.values():
-        if box.contains(np.array([[p[0], p[1], box.center[2]]]))[0]:
-            return bool(p[2] - box.floor_z < LEVEL_BELOW)
-    return False
+    box = kinematics.box_under(p)
+    return box is not None and bool(p[2] - box.floor_z < LEVEL_BELOW)
 
 
 # Height above a box's rim at which the hand moves freely (ExecutorConfig.safe_height).

@@ -500,6 +500,14 @@ class ArmKinematics:
         """(8,) joint positions of the home pose, rad."""
         return self._home[_check_arm(arm)].copy()
 
+    def box_under(self, p: ArrayLike) -> BoxSpec | None:
+        """The known box whose footprint holds the point ``p`` (3,), robot frame, if any."""
+        p = np.asarray(p, dtype=np.float64)
+        for box in self.boxes.values():
+            if box.contains(np.array([[p[0], p[1], box.center[2]]]))[0]:
+                return box
+        return None
+
     def fk(self, arm: Arm, q: ArrayLike) -> SE3:
         """TCP pose of ``arm`` at joint positions ``q`` (8,), rad, robot frame."""
         ik = self._ik[_check_arm(arm)]
