@@ -117,6 +117,33 @@ def test_a_plate_too_thin_for_the_hand_is_left_with_that_reason(
     assert "flat part too thin for the hand" in capsys.readouterr().out
 
 
+def test_a_cable_canal_lying_open_side_up_is_lifted_by_a_grasp_around_all_of_it(
+    tmp_path: Path,
+) -> None:
+    """A PVC-like U profile 7 cm wide, its walls 2.4 cm high: every grasp on one wall or on its
+    floor is too low for the fingers, so the robot takes it by a grasp around the whole canal
+    (the segments of its floor and walls as parts) and places it."""
+    t, width, height, length = 0.004, 0.07, 0.024, 0.26
+    parts = [trimesh.creation.box([width, length, t]).apply_translation([0, 0, t / 2])]
+    parts += [
+        trimesh.creation.box([t, length, height]).apply_translation(
+            [sx * (width - t) / 2, 0, height / 2]
+        )
+        for sx in (-1, 1)
+    ]
+    canal = tmp_path / "canal.stl"
+    trimesh.util.concatenate(parts).export(canal)
+    out = tmp_path / "result.json"
+    code = main(["run", "--seed", "2", "--objects", str(canal), "--n-objects", "1",
+                 "--out", str(out)])  # fmt: skip
+    assert code == 0
+    doc = json.loads(out.read_text())
+    assert doc["objects_cleared"] == 1
+    placed = doc["grasps"][-1]
+    assert placed["outcome"] == "success"
+    assert len(placed["affordance"]["parts"]) >= 2
+
+
 def test_an_emptied_box_leaves_nothing_to_explain(tmp_path: Path, easy_object: str) -> None:
     """When the referee finds the box empty, ``left`` is empty."""
     result = run_episode(seed=3, objects=[easy_object], config=EpisodeConfig(n_objects=1))

@@ -30,6 +30,7 @@ from affordgrasp.affordances._temporal import (
     TemporalFilterConfig,
 )
 from affordgrasp.affordances._types import AffordanceSource, GraspAffordance, grasp_frame
+from affordgrasp.affordances._whole import whole_object_affordances
 
 __all__ = [
     "AffordanceExtractor",
@@ -60,4 +61,5 @@ __all__ = [
     "points_under_line",
     "pull_affordances",
     "register_extractor",
+    "whole_object_affordances",
 ]

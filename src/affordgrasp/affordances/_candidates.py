@@ -128,12 +128,17 @@ def grasp_in_slice(
     source: AffordanceSource,
     n_segment_points: int,
     enforce_opening: bool = True,
+    top_of_all: bool = False,
 ) -> GraspAffordance | None:
     """The grasp across one slice of an object's points, or None if the slice gives none.
 
     The slice holds the points within ``slice_width / 2`` of ``t_center`` along ``axis``. The
     fingers close along ``closing`` around the slice's whole extent (+ clearance); the centre
     sits midway across it, on the slice's top surface, pushed ``push_depth`` into the object.
+    The top surface is that of the points near the middle of the extent, or with
+    ``top_of_all`` of the whole slice (a grasp around a U profile: its middle is the floor
+    between the walls the fingers close on), and the approach leans with that surface's
+    normal (at most ``max_tilt_deg``), or with ``top_of_all`` comes straight down.
 
     Args:
         points: The object's points, shape (M, 3), m, robot frame.
@@ -147,6 +152,8 @@ def grasp_in_slice(
         source: Extractor name written into the affordance.
         n_segment_points: Size of the whole segment, for the score.
         enforce_opening: Drop the slice when its width exceeds the hand's opening.
+        top_of_all: Take the top surface from every point of the slice, and approach
+            straight down.
     """
     # Contiguous (M, 3) @ (3,) products: much faster than on the strided [:, :2] view.
     axis_h = np.array([axis[0], axis[1], 0.0])
@@ -165,6 +172,8 @@ def grasp_in_slice(
         return None
     q_mid = (lo + hi) / 2
     near = np.abs(q - q_mid) <= max(config.slice_width / 2, extent / 4)
+    if top_of_all:
+        near = np.ones(len(sp), dtype=bool)
     if int(near.sum()) < 3:
         near = np.zeros(len(sp), dtype=bool)
         near[np.argsort(np.abs(q - q_mid))[:3]] = True
@@ -172,7 +181,11 @@ def grasp_in_slice(
     k = int(0.9 * (len(z_near) - 1))
     top_z = float(np.partition(z_near, k)[k])  # ~90th percentile, without np.quantile's overhead
     normal_up = _upward_normal(sp[near], None if sn is None else sn[near])
-    approach = tilted_approach(normal_up, np.deg2rad(config.max_tilt_deg))
+    # Around a whole object the hand comes straight down: the walls' normals say nothing
+    # about where it should lean.
+    approach = (
+        _DOWN.copy() if top_of_all else tilted_approach(normal_up, np.deg2rad(config.max_tilt_deg))
+    )
     height = top_z - floor_z if floor_z is not None else np.inf
     depth = min(config.push_depth, max(height, 0.0) / 2)
     surface = np.array([*(t_center * axis[:2] + q_mid * closing[:2]), top_z])

@@ -86,6 +86,7 @@ class _Frame:
     closings: NDArray[np.float64]  # (n, 3), unit
     scores: NDArray[np.float64]  # (n,)
     widths: NDArray[np.float64]  # (n,), m
+    whole: NDArray[np.bool_]  # (n,) closes around a whole object (GraspAffordance.whole)
 
 
 def _frame(candidates: Sequence[GraspAffordance]) -> _Frame:
@@ -96,14 +97,15 @@ def _frame(candidates: Sequence[GraspAffordance]) -> _Frame:
             )
     if not candidates:
         empty = np.zeros((0, 3))
-        return _Frame((), empty, empty, np.zeros(0), np.zeros(0))
+        return _Frame((), empty, empty, np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool))
     v = np.stack([c.T_robot_grasp.wxyz_xyz for c in candidates])
     w, x, y, z = v[:, 0], v[:, 1], v[:, 2], v[:, 3]
     # First column of the rotation matrix of each (unit) quaternion: the closing direction.
     closing = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=1)
     scores = np.array([c.score for c in candidates], dtype=np.float64)
     widths = np.array([c.width for c in candidates], dtype=np.float64)
-    return _Frame(tuple(candidates), v[:, 4:].copy(), closing, scores, widths)
+    whole = np.array([c.whole for c in candidates], dtype=bool)
+    return _Frame(tuple(candidates), v[:, 4:].copy(), closing, scores, widths, whole)
 
 
 def _stable_order(keys: NDArray[np.integer], bound: int) -> NDArray[np.intp]:
@@ -127,7 +129,8 @@ class TemporalFilter:
     cluster with at least ``min_support`` members is kept; its representative is the member
     that minimises the summed pose distance to the others (the spatial medoid; pose distance =
     centre distance + angle between closing lines scaled so that ``angle_tolerance_deg``
-    counts as ``position_radius``). The representative has ``support`` = cluster size, the
+    counts as ``position_radius``). Grasps around a whole object (``GraspAffordance.whole``)
+    only cluster with their like. The representative has ``support`` = cluster size, the
     members' mean score and median width, ``source="filtered"`` and ids by descending height.
 
     Args:
@@ -189,6 +192,10 @@ class TemporalFilter:
         a, b = pairs.reshape(-1, 2).T
         dots = np.abs(np.einsum("ij,ij->i", closings[a], closings[b]))
         close = dots >= math.cos(math.radians(cfg.angle_tolerance_deg))
+        # A grasp around a whole object and one on a single segment of it may sit at the same
+        # spot with the same closing line: they are different grasps, never one cluster.
+        whole = np.concatenate([f.whole for f in frames])
+        close &= whole[a] == whole[b]
         a, b, dots = a[close], b[close], dots[close]
         d = positions[a] - positions[b]
         gap = np.sqrt(np.einsum("ij,ij->i", d, d))
@@ -288,6 +295,7 @@ class TemporalFilter:
                 support=sizes_l[k],
                 id=rank,
                 labels=g.labels,
+                parts=g.parts,
             )
             out.append(TemporalCluster(rep, tuple(map(every.__getitem__, kept[k]))))
         return out

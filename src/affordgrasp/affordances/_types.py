@@ -10,7 +10,7 @@ from affordgrasp.affordances._labels import FeasibilityLabels
 from affordgrasp.geometry import SE3
 from affordgrasp.geometry._se3 import quaternions_from_matrices
 
-AffordanceSource = Literal["oobb", "ridge", "pca", "manual", "filtered"]
+AffordanceSource = Literal["oobb", "ridge", "pca", "whole", "manual", "filtered"]
 
 
 @dataclass(frozen=True)
@@ -31,6 +31,9 @@ class GraspAffordance:
         support: Number of frames' candidates behind it (1 before temporal filtering).
         id: Stable index in the list it belongs to (-1 before it is assigned).
         labels: Feasibility labels, added by ``affordgrasp.execution.label_affordances``.
+        parts: For a grasp that closes around a whole object seen as several segments (a
+            cable canal's floor and walls, a bracket's two legs): every segment it closes
+            around, ``segment`` among them. Empty for a grasp on one segment.
     """
 
     T_robot_grasp: SE3
@@ -41,6 +44,17 @@ class GraspAffordance:
     support: int = 1
     id: int = -1
     labels: FeasibilityLabels | None = None
+    parts: tuple[int, ...] = ()
+
+    @property
+    def segments(self) -> tuple[int, ...]:
+        """The segments the hand closes around: ``parts``, or just ``segment``."""
+        return self.parts if self.parts else (self.segment,)
+
+    @property
+    def whole(self) -> bool:
+        """The grasp closes around a whole object seen as several segments."""
+        return len(self.parts) > 1
 
     @property
     def position(self) -> NDArray[np.float64]:
@@ -74,6 +88,8 @@ class GraspAffordance:
             "support": int(self.support),
             "score": round(float(self.score), 6),
         }
+        if self.parts:
+            d["parts"] = [int(k) for k in self.parts]
         if self.labels is not None:
             d["labels"] = self.labels.to_dict()
         return d
@@ -90,6 +106,7 @@ class GraspAffordance:
             int(d.get("support", 1)),
             int(d.get("id", -1)),
             None if d.get("labels") is None else FeasibilityLabels.from_dict(d["labels"]),
+            tuple(int(k) for k in d.get("parts", ())),
         )
 
 

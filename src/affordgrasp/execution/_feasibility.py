@@ -188,7 +188,7 @@ def plan_grasp(
     tilts_deg: Sequence[float] = DEFAULT_TILTS_DEG,
     flips: bool = True,
     obstacles: SeenObstacles | None = None,
-    segment: int = -1,
+    segment: int | tuple[int, ...] = -1,
     lift_height: float = 0.22,
     level: bool | None = None,
     rolls_deg: Sequence[float] = DEFAULT_ROLLS_DEG,
@@ -212,7 +212,8 @@ def plan_grasp(
         tilts_deg: Turns about the TCP's y axis to try, degrees, in order.
         flips: Also try each variant turned 180° about the approach axis.
         obstacles: Seen points the hand must not sweep through on its way down.
-        segment: The grasped object's segment label in ``obstacles`` (-1: unknown).
+        segment: The grasped object's segment label in ``obstacles`` (-1: unknown), or its
+            labels (``GraspAffordance.segments``).
         lift_height: How far the executor lifts the object, m: the lifted pose must be
             reachable and clear of the robot too.
         level: Measure the tilts from level (``grasp_variants``); default: when the grasp
@@ -421,7 +422,7 @@ def label_affordances(
                 prepose_offset=prepose_offset,
                 tilts_deg=tilts_deg,
                 obstacles=obstacles,
-                segment=a.segment,
+                segment=a.segments,
                 lift_height=lift_height,
             )
         out.append(a.with_(labels=_labels(a, plans, current)))

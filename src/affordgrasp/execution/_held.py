@@ -124,10 +124,12 @@ def wall_crossing(
 def _own_points(
     affordance: GraspAffordance, obstacles: SeenObstacles | None
 ) -> NDArray[np.float64] | None:
-    """(K, 3) the seen points of the grasped object's segment, or None without a segmentation."""
-    if obstacles is None or obstacles.labels is None or affordance.segment < 0:
+    """(K, 3) the seen points of the grasped object's segments, or None without a
+    segmentation."""
+    owns = [k for k in affordance.segments if k >= 0]
+    if obstacles is None or obstacles.labels is None or not owns:
         return None
-    own: NDArray[np.float64] = obstacles.points[obstacles.labels == affordance.segment]
+    own: NDArray[np.float64] = obstacles.points[np.isin(obstacles.labels, owns)]
     return own
 
 

@@ -139,7 +139,7 @@ class MotionPlanner:
                 q_other=q_other,
                 prepose_offset=c.prepose_offset,
                 obstacles=obstacles,
-                segment=affordance.segment,
+                segment=affordance.segments,
                 lift_height=c.lift_height,
             )
         if raise_on_failure and not plan.feasible:

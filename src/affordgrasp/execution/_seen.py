@@ -64,13 +64,14 @@ class SeenObstacles:
         *,
         top_z: float,
         approach_height: float,
-        own_segment: int = -1,
+        own_segment: int | tuple[int, ...] = -1,
     ) -> str | None:
         """What the hand hits moving straight down from TCP height ``top_z`` to ``T_robot_tcp``,
         as "<hand part> at <height> cm above the grasp", or None when the way is clear.
 
         Below ``approach_height`` above the grasp (the guarded approach) points of
-        ``own_segment`` are ignored, and so is the thumb within 2 cm of the grasp, where it
+        ``own_segment`` (one label, or every segment of a grasp around a whole object) are
+        ignored, and so is the thumb within 2 cm of the grasp, where it
         meets the object by design.
         """
         if self._tree is None:
@@ -86,10 +87,11 @@ class SeenObstacles:
             return None
         idx = np.asarray(idx)
         pts = self.points[idx]
+        owns = [k for k in np.atleast_1d(own_segment).tolist() if k >= 0]
         own = (
             np.zeros(len(idx), dtype=bool)
-            if self.labels is None or own_segment < 0
-            else self.labels[idx] == own_segment
+            if self.labels is None or not owns
+            else np.isin(self.labels[idx], owns)
         )
         down_tcp = R.T @ np.array([0.0, 0.0, 1.0])
         base_tcp = (pts - t) @ R

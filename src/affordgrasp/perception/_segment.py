@@ -260,8 +260,15 @@ def _segment(
     region[~in_cluster] = -1
     region = _kernels.merge_small_regions(region, graph.i, graph.j, cfg.min_region_size)
     labels = _relabel_by_size(region, cfg.min_segment_size)
+    clusters = np.full(n, -1, dtype=np.int32)
+    clusters[in_cluster] = np.unique(cluster[in_cluster], return_inverse=True)[1]
     return Segmentation(
-        cloud_robot, labels, normals.astype(np.float32), curvature.astype(np.float32), cam
+        cloud_robot,
+        labels,
+        normals.astype(np.float32),
+        curvature.astype(np.float32),
+        cam,
+        clusters,
     )
 
 

@@ -18,6 +18,10 @@ class Segmentation:
         normals: (N, 3) float32 unit normals, oriented towards the camera.
         curvature: (N,) float32 surface variation λ0/(λ0+λ1+λ2) of each point's neighbourhood.
         camera_position: (3,) float64 camera centre in the robot frame, m.
+        clusters: (N,) int32 Euclidean cluster of each point, 0..K-1 (-1 where the cluster
+            was dropped), or None when unknown. Region growing splits a cluster into segments
+            along creases, so one object (a cable canal's floor and walls) is often several
+            segments of one cluster.
     """
 
     cloud: PointCloud
@@ -25,6 +29,7 @@ class Segmentation:
     normals: NDArray[np.float32]
     curvature: NDArray[np.float32]
     camera_position: NDArray[np.float64]
+    clusters: NDArray[np.int32] | None = None
 
     @property
     def n_segments(self) -> int:

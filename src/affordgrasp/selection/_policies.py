@@ -214,7 +214,7 @@ class ClearanceAware:
             need = max(need, narrow_height)
         if h >= need:
             return True
-        return any(a.width >= w and h >= low for w, low in self.wide_grasps)
+        return any((a.width >= w or a.whole) and h >= low for w, low in self.wide_grasps)
 
     def failed_segments(self, context: SelectionContext, tree: cKDTree | None) -> list[set[int]]:
         """For each past failure, the labels of the segments seen near it now."""
@@ -263,7 +263,7 @@ class ClearanceAware:
         failed_segments: Sequence[set[int]] = (),
     ) -> float:
         """Lower is better; dimensionless. ``failed_segments`` is :meth:`failed_segments`."""
-        on_object = sum(a.segment in s for s in failed_segments)
+        on_object = sum(not s.isdisjoint(a.segments) for s in failed_segments)
         c = self.object_failure_cost * max(0, on_object - 1)
         seg = context.segmentation
         # Walls: the opened fingers need width/2 + thickness of room on both sides.
@@ -292,7 +292,7 @@ class ClearanceAware:
             idx = tree.query_ball_point(a.position, r=max(0.04, a.width / 2 + 0.01))
             if idx:
                 idx_arr = np.asarray(idx)
-                other = seg.labels[idx_arr] != a.segment
+                other = ~np.isin(seg.labels[idx_arr], a.segments)
                 above = pts[idx_arr, 2] > a.position[2] + 0.01
                 c += min(int((other & above).sum()), 40) / 10.0
         # Failures: avoid every failed spot of the episode, the recent ones most.
@@ -329,7 +329,7 @@ class ClearanceAware:
         heights = self.part_heights(context)
         why: list[str | None] = []
         for a in affordances:
-            top = heights.get(a.segment)
+            top = max((heights[k] for k in a.segments if k in heights), default=None)
             if top is not None and top < self.min_part_height:
                 why.append(f"flat part too thin for the hand (seen {top * 1000:.0f} mm up)")
             elif nearest_failure_distance(a.position, blocking) < self.failure_radius:
@@ -343,7 +343,7 @@ class ClearanceAware:
             tree = cKDTree(seg.cloud.points) if tree is None else tree
             failed = self.failed_segments(context, tree) if failed is None else failed
             for k, a in enumerate(affordances):
-                if why[k] is not None or not any(a.segment in f for f in failed):
+                if why[k] is not None or all(f.isdisjoint(a.segments) for f in failed):
                     continue
                 if self.landing_points(a, seg.cloud.points, tree) >= self.max_landing_points:
                     why[k] = "the open fingertips land on an object that resisted before"
