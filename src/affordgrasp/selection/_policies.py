@@ -176,6 +176,13 @@ class ClearanceAware:
             too thin for the hand: nothing gets under a rigid plate thinner than about 1 cm
             lying on a floor, so its grasps are skipped and the part is reported as left for
             that reason, m.
+        off_centre_cost: Cost of a grasp at an end of its object rather than in the middle,
+            scaled by :meth:`off_centre` (0 in the middle, 1 at an end): held off its middle, a
+            long object's weight turns it about the closing axis and out of the fingers (the
+            floating hand's trials are in docs/results.md).
+        max_object_failures: Grasps on an object that has resisted this many are skipped
+            ("resisted N grasps"): what failed three times from different spots is beyond this
+            hand, and more tries only add failures.
 
     What each rule did in campaigns, on its tuning seeds and on held-out ones, is in
     docs/results.md.
@@ -194,12 +201,21 @@ class ClearanceAware:
     wide_grasps: tuple[tuple[float, float], ...] = ((0.085, 0.007),)
     narrow_grasps: tuple[float, float] = (0.025, 0.026)
     min_part_height: float = 0.010
+    off_centre_cost: float = 2.0
+    max_object_failures: int = 3
 
     def __post_init__(self) -> None:
         wide = tuple(_length_pair(p, "wide_grasps") for p in self.wide_grasps)
         object.__setattr__(self, "wide_grasps", wide)
         object.__setattr__(self, "narrow_grasps", _length_pair(self.narrow_grasps, "narrow_grasps"))
-        for name in ("min_grasp_height", "min_part_height"):
+        if isinstance(self.max_object_failures, bool) or not (
+            isinstance(self.max_object_failures, int) and self.max_object_failures >= 1
+        ):
+            raise InputError(
+                "ClearanceAware.max_object_failures must be an integer >= 1, "
+                f"got {self.max_object_failures!r}"
+            )
+        for name in ("min_grasp_height", "min_part_height", "off_centre_cost"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise InputError(f"ClearanceAware.{name} must be >= 0 m, got {value!r}")
@@ -255,6 +271,30 @@ class ClearanceAware:
                 )
         return n
 
+    def off_centre(self, a: GraspAffordance, seg: Segmentation) -> float:
+        """Where ``a`` sits along its object, seen along the palm (the grasp's y axis): 0 in
+        the middle, 1 at an end, 0 for objects shorter than 6 cm (no lever to speak of).
+
+        The object is the grasp's Euclidean cluster (``Segmentation.clusters``; its segments
+        without them), as far as it lies across the hand's span: region growing may split one
+        object into several segments along its length (a bracket's standing leg in two)."""
+        labels = seg.labels
+        own = np.isin(labels, a.segments)
+        if seg.clusters is not None and own.any():
+            mine = seg.clusters[own]
+            mine = mine[mine >= 0]
+            if len(mine):
+                own = seg.clusters == int(np.bincount(mine).argmax())
+        if int(own.sum()) < 10:
+            return 0.0
+        local = (seg.cloud.points[own] - a.position) @ a.T_robot_grasp.rotation()
+        along = local[np.abs(local[:, 0]) < a.width / 2 + 0.02, 1]
+        if len(along) < 10:
+            return 0.0
+        lo, hi = float(along.min()), float(along.max())
+        half = (hi - lo) / 2
+        return 0.0 if half < 0.03 else min(1.0, abs(lo + hi) / 2 / half)
+
     def cost(
         self,
         a: GraspAffordance,
@@ -300,6 +340,8 @@ class ClearanceAware:
             d = float(np.linalg.norm(f.position - a.position))
             if d < self.failure_radius:
                 c += 3.0 if k < 3 else 1.0
+        if seg is not None and len(seg.cloud):
+            c += self.off_centre_cost * self.off_centre(a, seg)
         c -= 0.5 * float(a.score)
         c -= 2.0 * float(a.position[2] - context.box.floor_z)  # tie-break: higher is better
         return c
@@ -322,8 +364,9 @@ class ClearanceAware:
         failed: Sequence[set[int]] | None = None,
     ) -> list[tuple[GraspAffordance, str]]:
         """The affordances :meth:`rank` leaves out, each with why: a flat part too thin
-        for the hand, a recent failed spot unchanged since, too low for the fingers, or the
-        open fingertips landing on an object that has resisted before."""
+        for the hand, a recent failed spot unchanged since, too low for the fingers, an object
+        that has resisted ``max_object_failures`` grasps, or the open fingertips landing on an
+        object that has resisted before."""
         seen = None if context.segmentation is None else context.segmentation.cloud.points
         blocking = context.memory.recent(self.recent_failures, unchanged_in=seen)  # once a look
         heights = self.part_heights(context)
@@ -345,7 +388,10 @@ class ClearanceAware:
             for k, a in enumerate(affordances):
                 if why[k] is not None or all(f.isdisjoint(a.segments) for f in failed):
                     continue
-                if self.landing_points(a, seg.cloud.points, tree) >= self.max_landing_points:
+                resisted = sum(not f.isdisjoint(a.segments) for f in failed)
+                if resisted >= self.max_object_failures:
+                    why[k] = f"the object resisted {resisted} grasps"
+                elif self.landing_points(a, seg.cloud.points, tree) >= self.max_landing_points:
                     why[k] = "the open fingertips land on an object that resisted before"
         return [(a, w) for a, w in zip(affordances, why, strict=True) if w is not None]
 
