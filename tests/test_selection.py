@@ -284,3 +284,67 @@ def test_unknown_policy_names_are_refused_with_the_choices() -> None:
     """get_policy names the registered policies when asked for one that does not exist."""
     with pytest.raises(InputError, match=r"clearance.*highest|highest.*clearance"):
         get_policy("telepathy")
+
+
+def _bar(labels_split: bool) -> Segmentation:
+    """A bar 30 cm long along y at x = 0.65, its top 5 cm over the floor; with
+    ``labels_split`` region growing has made it two segments (y < 0 and y >= 0) of one
+    Euclidean cluster."""
+    rng = np.random.default_rng(7)
+    pts = rng.uniform([0.64, -0.15, BOX.floor_z + 0.049], [0.66, 0.15, BOX.floor_z + 0.05],
+                      (900, 3)).astype(np.float32)  # fmt: skip
+    labels = (pts[:, 1] >= 0).astype(np.int32) if labels_split else np.zeros(900, np.int32)
+    return Segmentation(
+        PointCloud(pts, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (900, 1)),
+        np.zeros(900, np.float32), np.array([0.1, 0.0, 1.7]), np.zeros(900, np.int32),
+    )  # fmt: skip
+
+
+def test_clearance_takes_a_long_object_near_its_middle() -> None:
+    """Of two grasps on a 30 cm bar, alike but for where they sit along it, the clearance
+    policy takes the one in the middle: held at an end, the bar's weight turns it out of the
+    fingers. The object is the Euclidean cluster, so a bar split into two segments still has
+    its middle where the bar has it."""
+    policy = ClearanceAware()
+    z = BOX.floor_z + 0.04
+    middle, end = grasp(0.65, 0.0, z), grasp(0.65, 0.12, z)
+    seg = _bar(labels_split=False)
+    assert policy.off_centre(middle, seg) < 0.05
+    assert 0.75 < policy.off_centre(end, seg) < 0.85
+    context = SelectionContext(BOX, FailureMemory(), seg)
+    assert policy.select([end, middle], context) is middle
+    split = _bar(labels_split=True)
+    half_way = grasp(0.65, 0.075, z, segment=1)  # the middle of segment 1, a quarter of the bar
+    assert 0.45 < policy.off_centre(half_way, split) < 0.55
+    assert ClearanceAware(off_centre_cost=0.0).cost(end, context, None) < policy.cost(
+        end, context, None
+    )
+
+
+def test_clearance_gives_up_an_object_that_resisted_three_grasps() -> None:
+    """After three failed grasps at different spots of one plate, its remaining grasps are
+    skipped with that reason and a fresh object is taken; after two they are not skipped."""
+    rng = np.random.default_rng(1)
+    plate = rng.uniform([0.63, -0.15, 0.84], [0.67, 0.15, 0.85], (600, 3))
+    other = rng.normal([0.55, 0.20, 0.83], [0.01, 0.03, 0.002], (150, 3))
+    points = np.concatenate([plate, other]).astype(np.float32)
+    labels = np.concatenate([np.full(600, 0), np.full(150, 1)]).astype(np.int32)
+    seg = Segmentation(
+        PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
+        np.zeros(len(points), np.float32), np.array([0.1, 0.0, 1.7]),
+    )  # fmt: skip
+    on_plate, fresh = grasp(0.65, 0.0, 0.85, segment=0), grasp(0.55, 0.20, 0.83, segment=1)
+    memory = FailureMemory()
+    context = SelectionContext(BOX, memory, seg)
+    policy = ClearanceAware()
+    for y in (-0.12, 0.12):
+        memory.record(grasp(0.65, y, 0.85).T_robot_grasp, "missed")
+    assert on_plate not in [a for a, _ in policy.skipped([on_plate], context)]
+    memory.record(grasp(0.65, -0.07, 0.85).T_robot_grasp, "missed")
+    assert policy.skipped([on_plate, fresh], context) == [
+        (on_plate, "the object resisted 3 grasps")
+    ]
+    assert policy.select([on_plate, fresh], context) is fresh
+    assert policy.select([on_plate], context) is None
+    with pytest.raises(InputError, match="max_object_failures"):
+        ClearanceAware(max_object_failures=0)

@@ -71,9 +71,7 @@ def test_one_segment_per_cluster_gives_no_whole_object_grasps() -> None:
         seg.camera_position, seg.clusters,
     )  # fmt: skip
     assert whole_object_affordances(one, box=BOX) == []
-    unknown = Segmentation(
-        seg.cloud, seg.labels, seg.normals, seg.curvature, seg.camera_position
-    )
+    unknown = Segmentation(seg.cloud, seg.labels, seg.normals, seg.curvature, seg.camera_position)
     assert whole_object_affordances(unknown, box=BOX) == []
 
 

@@ -401,8 +401,8 @@ def grasp_arrays_in_groups(
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     nonempty = counts > 0
     qs = np.einsum("ij,ij->i", sp, closings_h[ks])
-    lo = np.full(K, np.inf)
-    hi = np.full(K, -np.inf)
+    lo = np.zeros(K)  # empty slices stay 0 (they are not valid): no inf - inf below
+    hi = np.zeros(K)
     lo[nonempty] = np.minimum.reduceat(qs, starts[nonempty])
     hi[nonempty] = np.maximum.reduceat(qs, starts[nonempty])
     extent = hi - lo
