@@ -6,9 +6,11 @@ happened; the executor itself sees joint positions, the wrist F/T sensor and han
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -555,3 +557,49 @@ def test_a_grasp_beside_the_near_wall_is_taken_rolled_and_lifts_the_pipe(world: 
     assert report.placed, report.detail
     _, in_source, in_target = world.pipe_state()
     assert in_target and not in_source
+
+
+def test_the_joint_transport_turns_the_hand_when_no_via_pose_keeps_the_release_orientation() -> (
+    None
+):
+    """A state recorded in an episode (seed 11, `clearance`): the right arm lifted an object
+    with a tilted, flipped grasp; it hangs 8 cm below and 21 cm beside the hand, its seen
+    points carried with the TCP. No VMP path was reachable, nor a via pose over the rims with
+    the release orientation: with only that via the transport is "unreachable". Turning the
+    hand top-down at another heading on the way gets it over the rims with the held points
+    clear of every wall, down to the release pose."""
+    from affordgrasp.execution._held import HeldObject, held_clash
+    from affordgrasp.execution._motion import ArmState, MotionPlanner, placing_demonstration
+    from affordgrasp.execution._report import PhaseFailure
+    from affordgrasp.execution._vmp import VMP
+
+    rec = np.load(Path(__file__).parent / "data" / "transport_seed11.npz")
+    boxes = {
+        name: BoxSpec(center=tuple(rec[name][:3]), size=tuple(rec[name][3:]))
+        for name in ("source", "target")
+    }
+    kin = ArmKinematics(boxes)
+    planner = MotionPlanner(kin, ExecutorConfig(), VMP().fit(placing_demonstration()))
+    held = HeldObject(
+        hang=float(rec["hang"]), side=float(rec["side"]), points_tcp=rec["points_tcp"]
+    )
+    state = ArmState("right", rec["q_other"], True, float(rec["tolerance"]), held)
+    T_now, T_place = SE3(rec["T_now"]), SE3(rec["T_place"])
+
+    def transport() -> list:
+        return planner.held_joint_transport(
+            rec["q_now"], T_now, T_place, rec["q_place"], boxes["target"], state
+        )
+
+    first = planner._vias
+    planner._vias = lambda a, b, s: itertools.islice(first(a, b, s), 1)  # type: ignore[method-assign]
+    with pytest.raises(PhaseFailure, match="no IK solution") as refused:
+        transport()
+    assert refused.value.code == "unreachable"
+    del planner._vias
+    trajs = transport()
+    q_path = np.concatenate([t.q for t in trajs])
+    assert held_clash(kin, "right", q_path, held) is None
+    np.testing.assert_allclose(q_path[-1], rec["q_place"], atol=1e-3)
+    reached = kin.fk("right", q_path[-1]).translation
+    np.testing.assert_allclose(reached, T_place.translation, atol=0.005)

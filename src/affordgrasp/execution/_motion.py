@@ -15,7 +15,7 @@ of planning comes in an :class:`ArmState`. Joint vectors are (8,), rad; poses ro
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -347,8 +347,8 @@ class MotionPlanner:
     ) -> list[Trajectory]:
         """The transport when no VMP path is reachable: a joint-space move to a pose above the
         release pose high enough for the held object to clear the target box's rim (directly,
-        else through a pose over the rims between the boxes), then straight down to the
-        release pose. Every joint path is checked against the held object's reach
+        else through a via pose over the rims between the boxes, see ``_vias``), then straight
+        down to the release pose. Every joint path is checked against the held object's reach
         (``held_clash``); none clear: "unreachable" (the hand opens where it is, over the box
         it lifted from) rather than dragging the object over a wall."""
         c = self.config
@@ -371,13 +371,7 @@ class MotionPlanner:
             except PhaseFailure as failure:
                 why = failure.detail
                 continue
-            rims = max(b.top_z for b in self.kinematics.boxes.values())
-            p0 = T_now.translation
-            z_via = rims + hang + 2 * HELD_MARGIN + c.via_clearance
-            T_via = SE3.from_rotation_and_translation(
-                T_place.rotation(), [(p0[0] + p_place[0]) / 2, (p0[1] + p_place[1]) / 2, z_via]
-            )
-            for via in (None, T_via):
+            for via in itertools.chain([None], self._vias(T_now, T_high, state)):
                 try:
                     stops = [q_now, q_high]
                     if via is not None:
@@ -407,6 +401,36 @@ class MotionPlanner:
                 )
                 return [traj, down]
         raise PhaseFailure("unreachable", f"transport: {why}")
+
+    def _vias(self, T_now: SE3, T_high: SE3, state: ArmState) -> Iterator[SE3]:
+        """Via poses for the joint transport, in order of preference: over the rims between
+        where the hand is and where it goes (the middle, then nearer either end), with the
+        release orientation, then top-down at the nearest headings of a 30° grid (where one arm
+        cannot reach with its hand turned one way, it often can another way), then the held
+        orientation (a grasp turned or rolled carries the object tilted, and keeping it so
+        sweeps it wider); ``via_clearance`` above the rims by the held object's hang, then
+        without it."""
+        c = self.config
+        rims = max(b.top_z for b in self.kinematics.boxes.values())
+        p0, p1 = T_now.translation, T_high.translation
+        mid = (p0 + p1) / 2
+        spots = [mid, (mid + p0) / 2, (mid + p1) / 2]
+        low = rims + state.held.hang + 2 * HELD_MARGIN
+        heights = [low + c.via_clearance, low]
+        rotations = [T_high.rotation()]
+        yaw = float(np.arctan2(T_high.rotation()[1, 0], T_high.rotation()[0, 0]))
+        grid = np.deg2rad(np.arange(0.0, 360.0, 30.0))
+        near = np.argsort(np.abs((grid - yaw + np.pi) % (2 * np.pi) - np.pi))[:4]
+        for a in grid[near]:
+            ca, sa = np.cos(a), np.sin(a)
+            R = np.array([[ca, sa, 0.0], [sa, -ca, 0.0], [0.0, 0.0, -1.0]])
+            if not np.allclose(R, rotations[0], atol=1e-6):
+                rotations.append(R)
+        rotations.append(T_now.rotation())
+        for z in heights:
+            for spot in spots:
+                for R in rotations:
+                    yield SE3.from_rotation_and_translation(R, [spot[0], spot[1], z])
 
     # --- building blocks --------------------------------------------------------------------
 
