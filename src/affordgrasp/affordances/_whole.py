@@ -19,7 +19,7 @@ import numpy as np
 from affordgrasp.affordances._candidates import grasp_in_slice, horizontal_unit, left_of
 from affordgrasp.affordances._config import ExtractorConfig
 from affordgrasp.affordances._extractors import _candidate_centers
-from affordgrasp.affordances._geometry import oriented_bounding_box
+from affordgrasp.affordances._geometry import _oriented_boxes
 from affordgrasp.affordances._types import GraspAffordance
 from affordgrasp.geometry import BoxSpec
 
@@ -58,19 +58,31 @@ def whole_object_affordances(
     normals = np.asarray(segmentation.normals, dtype=np.float64)
     labels = segmentation.labels
     keep = (labels >= 0) & (clusters >= 0)
-    out: list[GraspAffordance] = []
-    for c in np.unique(clusters[keep]).tolist():
+    if not keep.any():
+        return []
+    # Clusters holding two segments or more, from the distinct (cluster, segment) pairs.
+    n_labels = int(labels.max()) + 1
+    pairs = np.unique(clusters[keep].astype(np.int64) * n_labels + labels[keep])
+    owners, n_parts = np.unique(pairs // n_labels, return_counts=True)
+    groups = []
+    for c in owners[n_parts >= 2].tolist():
         idx = np.flatnonzero(keep & (clusters == c))
-        if len(idx) < cfg.min_points or len(np.unique(labels[idx])) < 2:
-            continue
-        p, n, lab = points[idx], normals[idx], labels[idx]
-        obb = oriented_bounding_box(p)
-        horizontal = np.flatnonzero(np.abs(obb.R[2]) < 0.5)[:2]  # longer first
-        if obb.extent[horizontal[1]] + cfg.clearance > cfg.max_opening:
+        if len(idx) >= cfg.min_points:
+            groups.append(idx)
+    if not groups:
+        return []
+    # Every cluster's footprint box in one batched pass (as the extractors do for segments).
+    sizes = np.array([len(idx) for idx in groups], dtype=np.intp)
+    _, Rs, extents = _oriented_boxes(points[np.concatenate(groups)], sizes)
+    out: list[GraspAffordance] = []
+    for idx, R, extent in zip(groups, Rs, extents, strict=True):
+        horizontal = np.flatnonzero(np.abs(R[2]) < 0.5)[:2]  # longer first
+        if extent[horizontal[1]] + cfg.clearance > cfg.max_opening:
             continue  # no slice across the cluster fits in the hand
-        axis = horizontal_unit(obb.R[:, horizontal[0]])
-        assert axis is not None  # a horizontal OOBB axis
+        axis = horizontal_unit(R[:, horizontal[0]])
+        assert axis is not None  # a horizontal box axis
         closing = left_of(axis)
+        p, n, lab = points[idx], normals[idx], labels[idx]
         t = p @ axis
         for tc in _candidate_centers(t, cfg).tolist():
             in_slice = np.abs(t - tc) <= cfg.slice_width / 2
