@@ -348,3 +348,5 @@ def test_clearance_gives_up_an_object_that_resisted_three_grasps() -> None:
     assert policy.select([on_plate], context) is None
     with pytest.raises(InputError, match="max_object_failures"):
         ClearanceAware(max_object_failures=0)
+    with pytest.raises(InputError, match="off_centre_cost must be >= 0, got -1"):
+        ClearanceAware(off_centre_cost=-1.0)

@@ -218,7 +218,8 @@ class ClearanceAware:
         for name in ("min_grasp_height", "min_part_height", "off_centre_cost"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
-                raise InputError(f"ClearanceAware.{name} must be >= 0 m, got {value!r}")
+                unit = "" if name == "off_centre_cost" else " m"
+                raise InputError(f"ClearanceAware.{name} must be >= 0{unit}, got {value!r}")
 
     def high_enough(self, a: GraspAffordance, floor_z: float) -> bool:
         """The grasp is not too low for the hand to close (``min_grasp_height``,
