@@ -155,10 +155,9 @@ def test_clearance_prefers_a_free_object_to_a_higher_covered_one() -> None:
     assert ClearanceAware().select([covered, free], context) is free
 
 
-def test_clearance_turns_to_another_object_after_two_failures_on_one() -> None:
-    """Two failed grasps on a long plate (at spots 10 cm along it from the candidate, so
-    outside the spot radius) make the clearance policy take a lower, fresh object; one failure
-    does not."""
+def _plate_and_fresh_object() -> tuple[Segmentation, GraspAffordance, GraspAffordance]:
+    """A long plate seen as segment 0 (30 cm along y at x = 0.65), a small object as segment
+    1, and a grasp on each: the plate's in its middle, the other lower."""
     rng = np.random.default_rng(1)
     plate = rng.uniform([0.63, -0.15, 0.84], [0.67, 0.15, 0.85], (600, 3))
     other = rng.normal([0.55, 0.20, 0.83], [0.01, 0.03, 0.002], (150, 3))
@@ -168,7 +167,14 @@ def test_clearance_turns_to_another_object_after_two_failures_on_one() -> None:
         PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
         np.zeros(len(points), np.float32), np.array([0.1, 0.0, 1.7]),
     )  # fmt: skip
-    on_plate, fresh = grasp(0.65, 0.0, 0.85, segment=0), grasp(0.55, 0.20, 0.83, segment=1)
+    return seg, grasp(0.65, 0.0, 0.85, segment=0), grasp(0.55, 0.20, 0.83, segment=1)
+
+
+def test_clearance_turns_to_another_object_after_two_failures_on_one() -> None:
+    """Two failed grasps on a long plate (at spots 10 cm along it from the candidate, so
+    outside the spot radius) make the clearance policy take a lower, fresh object; one failure
+    does not."""
+    seg, on_plate, fresh = _plate_and_fresh_object()
     memory = FailureMemory()
     context = SelectionContext(BOX, memory, seg)
     policy = ClearanceAware()
@@ -324,16 +330,7 @@ def test_clearance_takes_a_long_object_near_its_middle() -> None:
 def test_clearance_gives_up_an_object_that_resisted_three_grasps() -> None:
     """After three failed grasps at different spots of one plate, its remaining grasps are
     skipped with that reason and a fresh object is taken; after two they are not skipped."""
-    rng = np.random.default_rng(1)
-    plate = rng.uniform([0.63, -0.15, 0.84], [0.67, 0.15, 0.85], (600, 3))
-    other = rng.normal([0.55, 0.20, 0.83], [0.01, 0.03, 0.002], (150, 3))
-    points = np.concatenate([plate, other]).astype(np.float32)
-    labels = np.concatenate([np.full(600, 0), np.full(150, 1)]).astype(np.int32)
-    seg = Segmentation(
-        PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
-        np.zeros(len(points), np.float32), np.array([0.1, 0.0, 1.7]),
-    )  # fmt: skip
-    on_plate, fresh = grasp(0.65, 0.0, 0.85, segment=0), grasp(0.55, 0.20, 0.83, segment=1)
+    seg, on_plate, fresh = _plate_and_fresh_object()
     memory = FailureMemory()
     context = SelectionContext(BOX, memory, seg)
     policy = ClearanceAware()

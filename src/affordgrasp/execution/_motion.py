@@ -26,7 +26,7 @@ from affordgrasp.execution._config import ExecutorConfig
 from affordgrasp.execution._feasibility import GraspPlan, plan_grasp, tcp_pose_from_labels
 from affordgrasp.execution._held import HELD_MARGIN, HeldObject, held_clash
 from affordgrasp.execution._kinematics import ArmKinematics, rotation_angle
-from affordgrasp.execution._placing import find_place_pose
+from affordgrasp.execution._placing import find_place_pose, top_down_rotations
 from affordgrasp.execution._report import FailureCode, PhaseFailure
 from affordgrasp.execution._seen import SeenObstacles
 from affordgrasp.execution._trajectory import (
@@ -418,12 +418,7 @@ class MotionPlanner:
         low = rims + state.held.hang + 2 * HELD_MARGIN
         heights = [low + c.via_clearance, low]
         rotations = [T_high.rotation()]
-        yaw = float(np.arctan2(T_high.rotation()[1, 0], T_high.rotation()[0, 0]))
-        grid = np.deg2rad(np.arange(0.0, 360.0, 30.0))
-        near = np.argsort(np.abs((grid - yaw + np.pi) % (2 * np.pi) - np.pi))[:4]
-        for a in grid[near]:
-            ca, sa = np.cos(a), np.sin(a)
-            R = np.array([[ca, sa, 0.0], [sa, -ca, 0.0], [0.0, 0.0, -1.0]])
+        for R in top_down_rotations(T_high.rotation())[:4]:
             if not np.allclose(R, rotations[0], atol=1e-6):
                 rotations.append(R)
         rotations.append(T_now.rotation())

@@ -14,7 +14,14 @@ from affordgrasp.execution._kinematics import ArmKinematics
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.robot import Arm
 
-__all__ = ["R_TOP_DOWN", "SAFE_HEIGHT", "can_place", "find_place_pose", "place_candidates"]
+__all__ = [
+    "R_TOP_DOWN",
+    "SAFE_HEIGHT",
+    "can_place",
+    "find_place_pose",
+    "place_candidates",
+    "top_down_rotations",
+]
 
 # Height above a box's rim at which the hand moves freely (ExecutorConfig.safe_height), m.
 SAFE_HEIGHT = 0.06
@@ -49,17 +56,26 @@ def place_candidates(
     """
     low = hang - target_box.size[2] + 0.03
     heights = list(dict.fromkeys(max(h, low) for h in heights))
-    yaw_now = _yaw_of(R_robot_tcp)
-    grid = np.deg2rad(np.arange(0.0, 360.0, 30.0))
-    order = np.argsort(np.abs((grid - yaw_now + np.pi) % (2 * np.pi) - np.pi))
+    top_down = top_down_rotations(R_robot_tcp)
     out = []
     for dz in heights:
         p = np.array([target_box.center[0], target_box.center[1], target_box.top_z + dz])
         out.append(SE3.from_rotation_and_translation(R_robot_tcp, p))
-        for a in grid[order]:
-            c, s = np.cos(a), np.sin(a)
-            Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            out.append(SE3.from_rotation_and_translation(Rz @ R_TOP_DOWN, p))
+        out.extend(SE3.from_rotation_and_translation(R, p) for R in top_down)
+    return out
+
+
+def top_down_rotations(R_robot_tcp: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    """Top-down TCP orientations on a fixed 30° grid of headings, nearest the heading of
+    ``R_robot_tcp`` first."""
+    yaw_now = _yaw_of(R_robot_tcp)
+    grid = np.deg2rad(np.arange(0.0, 360.0, 30.0))
+    order = np.argsort(np.abs((grid - yaw_now + np.pi) % (2 * np.pi) - np.pi))
+    out = []
+    for a in grid[order]:
+        c, s = np.cos(a), np.sin(a)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        out.append(Rz @ R_TOP_DOWN)
     return out
 
 
