@@ -264,7 +264,9 @@ def summarize(episodes: Sequence[dict[str, Any]]) -> dict[tuple[str, str], Summa
                 g["reason"] or "unknown" for r in rs for g in r["grasps"] if not g["success"]
             ),
             canceled=Counter(r["canceled"] for r in rs if r["canceled"]),
-            pulls=Counter(p["outcome"] for r in rs for p in r.get("pulls", [])),
+            pulls=Counter(
+                f"{p.get('tool', 'palm')} {p['outcome']}" for r in rs for p in r.get("pulls", [])
+            ),
             gave_up=sum(
                 r["canceled"] == "no reachable affordance"
                 and r["objects_cleared"] < r["objects_total"]

@@ -125,14 +125,20 @@ class World:
         return probe
 
 
-def _lay_pipe(cell: Cell, xy: tuple[float, float], *, target: bool = False) -> None:
-    """Test set-up, as a person would: lay the pipe along x on the floor of the source (or the
-    target) box at ``xy``."""
+def _lay_pipe(
+    cell: Cell, xy: tuple[float, float], *, target: bool = False, along: str = "x"
+) -> None:
+    """Test set-up, as a person would: lay the pipe along x (or y) on the floor of the source
+    (or the target) box at ``xy``."""
     m, d = cell.model, cell.data
     body = m.body(body_name(cell.objects[0])).id
     qadr = m.jnt_qposadr[m.body_jntadr[body]]
     vadr = m.jnt_dofadr[m.body_jntadr[body]]
-    R_robot_pipe = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # axis -> x
+    R_robot_pipe = (  # the pipe's axis -> x or y
+        np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+        if along == "x"
+        else np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    )
     box = cell.target_box if target else cell.source_box
     d.qpos[qadr : qadr + 3] = [xy[0], xy[1], box.floor_z + PIPE_RADIUS + 0.002]
     d.qpos[qadr + 3 : qadr + 7] = quaternion_from_matrix(R_robot_pipe)
@@ -483,6 +489,42 @@ def test_a_pipe_against_a_wall_is_pulled_away_from_it(world: World) -> None:
         Phase.RETURN,
     ]
     assert in_box and after[1] - before[1] > 0.02, after - before
+    assert robot.hand_closure(ARM) < 0.1
+    assert np.max(np.abs(robot.arm_joint_positions(ARM) - q0)) < 0.02
+
+
+def test_a_pipe_against_the_near_wall_is_raked_away_by_the_fingertips(world: World) -> None:
+    """A pipe lying along the wall nearest the robot, 1 cm from it: the fingertips, pointing at
+    the wall with the wrist raised behind them, press on its top and drag it at least 2 cm
+    away from the wall; the hand open and the arm back home after."""
+    from affordgrasp.affordances import pull_affordances
+    from affordgrasp.execution import plan_pull
+
+    world.restore()
+    robot, cell = world.robot, world.cell
+    box = cell.source_box
+    near_x = box.center[0] - box.size[0] / 2
+    _lay_pipe(cell, (near_x + PIPE_RADIUS + 0.01, 0.05), along="y")
+    q0 = robot.arm_joint_positions(ARM)
+    frames = [robot.capture() for _ in range(5)]
+    pipeline = Pipeline(SceneSpec(frames[0].T_robot_camera, box, frames[0].intrinsics))
+    for frame in frames:
+        result = pipeline.process(frame.cloud_camera)
+    assert result.segmentation is not None
+    pulls = pull_affordances(result.segmentation, box)
+    assert all(p.direction[0] > 0.99 for p in pulls), pulls
+    tips = [p for p in pulls if p.tool == "fingertips"]
+    assert tips, pulls
+    plan = plan_pull(world.kinematics, tips[0], ARM, q_current=robot.arm_joint_positions(ARM))
+    assert plan is not None
+    T_press = plan.press.T_robot_tcp_grasp
+    assert T_press.rotation()[0, 0] < -0.5, "the fingers point at the near wall (-x)"
+    assert T_press.rotation()[2, 0] < -0.4, "the fingertips lower than the wrist"
+    before, _, _ = world.pipe_state()
+    report = world.executor.pull(plan)
+    after, in_box, _ = world.pipe_state()
+    assert report.outcome_hint == "pulled", report.detail
+    assert in_box and after[0] - before[0] > 0.02, after - before
     assert robot.hand_closure(ARM) < 0.1
     assert np.max(np.abs(robot.arm_joint_positions(ARM) - q0)) < 0.02
 

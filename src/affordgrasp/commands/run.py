@@ -61,8 +61,10 @@ def _print_pull(p: dict[str, object]) -> None:
     x, y, z = (float(v) for v in p["contact"])  # type: ignore[attr-defined]
     gap = float(p["wall_distance"])  # type: ignore[arg-type]
     detail = f": {p['robot_detail']}" if p.get("robot_detail") else ""
+    tool = p.get("tool", "palm")
     print(
         f"pull      {p['arm']!s:5s} at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m  away from a wall "
+        f"with the {tool} "
         f"({gap * 100:.0f} cm from it)  {p['outcome']}{detail}",
         flush=True,
     )

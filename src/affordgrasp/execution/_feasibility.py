@@ -95,7 +95,9 @@ def prepose_of(T_robot_tcp: SE3, offset: float) -> SE3:
     )
 
 
-def _turn_about_y(deg: float) -> NDArray[np.float64]:
+def turn_about_y(deg: float) -> NDArray[np.float64]:
+    """Rotation by ``deg`` degrees about y: post-multiplied, a turn about the TCP's y (the
+    palm's width axis)."""
     a = np.deg2rad(deg)
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
@@ -149,7 +151,7 @@ def grasp_variants(
             own = level_tilt_deg(R_f) if level else None
             if own is not None:
                 turn = float(tilt) - own
-            R_tcp = R_f @ _turn_about_y(turn)
+            R_tcp = R_f @ turn_about_y(turn)
             out.append((SE3.from_rotation_and_translation(R_tcp, p), flipped, float(tilt)))
     return out
 

@@ -1,5 +1,10 @@
-"""Planning a pull (beyond the paper): which arm presses its open palm on an object lying
+"""Planning a pull (beyond the paper): which arm presses its open hand on an object lying
 against a wall and drags it away, planned like a grasp's approach (``plan_grasp``) from above.
+
+The palm lies flat and may take any heading. The fingertips point at the wall, the hand turned
+about the palm's width axis so that the wrist rises steeply behind them (``FINGERTIP_TILTS_DEG``)
+and stays out over the box; the TCP is placed so that the lowest point of the four fingers
+meets the contact.
 """
 
 from __future__ import annotations
@@ -11,12 +16,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from affordgrasp.affordances import PullAffordance
-from affordgrasp.execution._feasibility import GraspPlan, plan_grasp
+from affordgrasp.execution._feasibility import GraspPlan, plan_grasp, turn_about_y
 from affordgrasp.execution._kinematics import ArmKinematics
+from affordgrasp.execution._placing import R_TOP_DOWN
 from affordgrasp.geometry import SE3
 from affordgrasp.robot import Arm
 
-__all__ = ["PULL_HEADINGS_DEG", "PullPlan", "plan_pull"]
+__all__ = ["FINGERTIP_TILTS_DEG", "PULL_HEADINGS_DEG", "PullPlan", "fingertip_offset", "plan_pull"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,33 @@ class PullPlan:
 # Headings tried for the palm on a pull, degrees: the hand lies flat, so any heading presses.
 PULL_HEADINGS_DEG: tuple[float, ...] = tuple(float(a) for a in range(0, 360, 30))
 
+# Turns about the TCP's y axis (the palm's width) of a fingertip pull, in the order tried,
+# degrees: negative raises the wrist and lowers the fingertips, as the grasps' tilts do.
+FINGERTIP_TILTS_DEG: tuple[float, ...] = (-45.0, -60.0, -30.0)
+
+# The four fingers' distal links: what a fingertip pull presses with.
+_FINGERTIPS = ("index_distal", "middle_distal", "ring_distal", "pinky_distal")
+
+
+def fingertip_offset(
+    kinematics: ArmKinematics, arm: Arm, R_robot_tcp: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(3,) from the TCP to the middle of the fingers' lowest points, robot frame, m, for the
+    open hand of ``arm`` turned ``R_robot_tcp``: where a fingertip pull meets the object."""
+    lowest = []
+    for g in kinematics.rigid_hand_geoms(arm):
+        if g.shape != "capsule" or not g.name.endswith(_FINGERTIPS):
+            continue
+        R = R_robot_tcp @ g.T_tcp_geom.rotation()
+        centre = R_robot_tcp @ g.T_tcp_geom.translation
+        radius, half_length = g.size[0], g.size[1]
+        ends = centre + np.outer((-half_length, half_length), R[:, 2])
+        end = ends[int(np.argmin(ends[:, 2]))]
+        lowest.append(end - np.array([0.0, 0.0, radius]))
+    if not lowest:
+        raise ValueError(f"the {arm} hand has no finger links named {_FINGERTIPS}")
+    return np.mean(lowest, axis=0)
+
 
 def plan_pull(
     kinematics: ArmKinematics,
@@ -52,11 +85,14 @@ def plan_pull(
     q_other: ArrayLike | None = None,
     prepose_offset: float = 0.12,
     palm_depth: float = 0.03,
+    fingertip_depth: float = 0.015,
     headings_deg: Sequence[float] = PULL_HEADINGS_DEG,
+    fingertip_tilts_deg: Sequence[float] = FINGERTIP_TILTS_DEG,
 ) -> PullPlan | None:
-    """The first heading at which ``arm`` can press on ``pull.contact`` (pre-pose, contact,
-    the hand's way down clear of the boxes) and drag all the way without the hand or the arm
-    touching a box or the robot; None when no heading works.
+    """The first hand pose at which ``arm`` can press on ``pull.contact`` with ``pull.tool``
+    (pre-pose, contact, the hand's way down clear of the boxes) and drag all the way without
+    the hand or the arm touching a box or the robot; None when none works. The palm tries
+    ``headings_deg``; the fingertips point at the wall and try ``fingertip_tilts_deg``.
 
     Args:
         kinematics: The robot's self-model with the known boxes.
@@ -67,15 +103,16 @@ def plan_pull(
         prepose_offset: Height of the pre-pose above the contact, m.
         palm_depth: How far the TCP lies below the palm's face, m: the TCP's target sits this
             far under the contact so the guarded approach meets the top first.
-        headings_deg: Headings of the hand's closing axis to try, degrees.
+        fingertip_depth: The same for the fingertips: their target lies this far under the
+            contact, m.
+        headings_deg: Headings of the palm's closing axis to try, degrees.
+        fingertip_tilts_deg: Turns of the fingertip pull's hand about the palm's width axis.
     """
     q_cur = np.asarray(q_current, dtype=np.float64)
-    p = pull.contact - np.array([0.0, 0.0, palm_depth])
-    down = np.array([0.0, 0.0, -1.0])
-    for heading in headings_deg:
-        a = np.deg2rad(heading)
-        x = np.array([np.cos(a), np.sin(a), 0.0])
-        T = SE3.from_rotation_and_translation(np.column_stack([x, np.cross(down, x), down]), p)
+    for T in _press_poses(
+        kinematics, pull, arm, palm_depth, fingertip_depth, headings_deg, fingertip_tilts_deg
+    ):
+        p = T.translation
         press = plan_grasp(
             kinematics,
             T,
@@ -110,3 +147,39 @@ def plan_pull(
         if ik.success and not ik.contacts:
             return PullPlan(press, T_end, ik.q)
     return None
+
+
+def _press_poses(
+    kinematics: ArmKinematics,
+    pull: PullAffordance,
+    arm: Arm,
+    palm_depth: float,
+    fingertip_depth: float,
+    headings_deg: Sequence[float],
+    fingertip_tilts_deg: Sequence[float],
+) -> list[SE3]:
+    """The TCP poses a pull may press from, in the order tried."""
+    if pull.tool == "palm":
+        p = pull.contact - np.array([0.0, 0.0, palm_depth])
+        return [
+            SE3.from_rotation_and_translation(_top_down(np.deg2rad(h)), p) for h in headings_deg
+        ]
+    # The fingers (the TCP's x) point at the wall: against the drag.
+    heading = float(np.arctan2(-pull.direction[1], -pull.direction[0]))
+    out = []
+    for tilt in fingertip_tilts_deg:
+        R = _top_down(heading) @ turn_about_y(float(tilt))
+        p = (
+            pull.contact
+            - fingertip_offset(kinematics, arm, R)
+            - np.array([0.0, 0.0, fingertip_depth])
+        )
+        out.append(SE3.from_rotation_and_translation(R, p))
+    return out
+
+
+def _top_down(heading: float) -> NDArray[np.float64]:
+    """The top-down hand (approach along the robot's -z) with its closing axis at ``heading``."""
+    c, s = np.cos(heading), np.sin(heading)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return Rz @ R_TOP_DOWN

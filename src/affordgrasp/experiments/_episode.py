@@ -78,7 +78,7 @@ class EpisodeConfig:
     settle_s: float = 0.5
     sleep: bool = True
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
-    max_pulls: int = 6
+    max_pulls: int = 12
     pull: PullConfig = field(default_factory=PullConfig)
     label_all: bool = False
     mobile: bool = False
@@ -113,6 +113,22 @@ def _over_box(spheres: NDArray[np.float64], box: BoxSpec, above_rim: float) -> N
     return spheres[keep]
 
 
+# A pull repeats an earlier one when its contact lies this close to the earlier contact, m: an
+# object a pull moved further than this gets another pull from where it is now.
+REPEATED_PULL = 0.02
+
+
+def _repeats(pull: PullAffordance, done: dict[str, object]) -> bool:
+    """Whether ``pull`` would do again the earlier pull ``done`` (its RESULT.json record)."""
+    contact = np.asarray(done["contact"], dtype=np.float64)
+    direction = np.asarray(done["direction"], dtype=np.float64)
+    return (
+        done.get("tool", "palm") == pull.tool
+        and float(direction @ pull.direction) > 0.9
+        and float(np.linalg.norm(contact - pull.contact)) < REPEATED_PULL
+    )
+
+
 def _next_pull(
     seg: Segmentation,
     box: BoxSpec,
@@ -122,12 +138,12 @@ def _next_pull(
     config: PullConfig,
 ) -> tuple[PullAffordance, PullPlan] | None:
     """The first pull (nearest its wall first) that an arm can do and that does not repeat an
-    earlier one (its contact within 5 cm of an earlier contact)."""
+    earlier one: the same tool, the same way, its contact within ``REPEATED_PULL`` of the
+    earlier contact (the object did not move, so the same pull would do the same)."""
     from affordgrasp.execution import plan_pull
 
-    before = np.array([d["contact"] for d in done], dtype=np.float64).reshape(-1, 3)
     for pull in pull_affordances(seg, box, config=config):
-        if len(before) and np.min(np.linalg.norm(before - pull.contact, axis=1)) < 0.05:
+        if any(_repeats(pull, d) for d in done):
             continue
         for arm in robot.arms:
             plan = plan_pull(kinematics, pull, arm, q_current=robot.arm_joint_positions(arm))
