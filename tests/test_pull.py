@@ -32,20 +32,21 @@ def _segmentation(*objects: np.ndarray) -> Segmentation:
 
 def test_an_object_against_the_right_wall_is_pulled_away_from_it() -> None:
     """A canal 1 cm from the box's -y wall gets two pulls, the fingertips' first: both along +y,
-    dragged until the object would be 15 cm from the wall; the palm's centre far enough from
-    the wall for the hand and wrist (8.5 cm), the fingertips on the top's middle. An object in
-    the middle gets none."""
+    dragged until the object would be ``target_wall_distance`` from the wall; the palm's centre
+    far enough from the wall for the hand and wrist (8.5 cm), the fingertips on the top's
+    middle. An object in the middle gets none."""
     wall = BOX.center[1] - BOX.size[1] / 2
     canal = _top((0.60, wall + 0.01), (0.85, wall + 0.11), 0.85)
-    middle = _top((0.60, -0.05), (0.80, 0.05), 0.86)
+    middle = _top((0.63, -0.05), (0.69, 0.05), 0.86)  # 25 cm or more from every wall
     tips, palm = pull_affordances(_segmentation(canal, middle), BOX)
+    target = PullConfig().target_wall_distance
     assert (tips.tool, palm.tool) == ("fingertips", "palm")
     for pull in (palm, tips):
         assert pull.segment == 0
         np.testing.assert_allclose(pull.direction, [0.0, 1.0, 0.0], atol=1e-12)
         assert pull.wall_distance == pytest.approx(0.01, abs=0.002)
         assert pull.contact[2] == pytest.approx(0.85, abs=1e-6)
-        assert pull.distance == pytest.approx(0.15 - pull.wall_distance, abs=1e-9)
+        assert pull.distance == pytest.approx(target - pull.wall_distance, abs=1e-9)
     assert palm.contact[1] - wall == pytest.approx(0.085, abs=1e-9)
     assert tips.contact[1] - wall == pytest.approx(0.06, abs=0.01)
     assert tips.contact[0] == pytest.approx(0.725, abs=0.01)

@@ -72,8 +72,8 @@ class PullConfig:
 
     Attributes:
         near_wall: Segments closer than this to a side wall get a pull, m: in ARMAR-6's reach
-            map, grasps within about 12 cm of a wall are mostly refused (the hand and the
-            wrist behind it do not fit).
+            map, a grasp closing across a wall is mostly refused within about 20 cm of it
+            (the hand and the wrist behind it do not fit).
         half_width: Half the width of the hand and the last wrist link behind it (13.4 cm
             wide on ARMAR-6), m: lying along the wall, the palm's centre stays this far plus
             ``clearance`` from it.
@@ -89,11 +89,11 @@ class PullConfig:
             segment's top is, m.
     """
 
-    near_wall: float = 0.12
+    near_wall: float = 0.2
     half_width: float = 0.07
     clearance: float = 0.015
     reach: float = 0.03
-    target_wall_distance: float = 0.15
+    target_wall_distance: float = 0.22
     min_distance: float = 0.05
     min_points: int = 30
     fingertip_span: float = 0.04
