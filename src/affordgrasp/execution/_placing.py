@@ -20,6 +20,7 @@ __all__ = [
     "can_place",
     "find_place_pose",
     "place_candidates",
+    "top_down_at",
     "top_down_rotations",
 ]
 
@@ -71,12 +72,15 @@ def top_down_rotations(R_robot_tcp: NDArray[np.float64]) -> list[NDArray[np.floa
     yaw_now = _yaw_of(R_robot_tcp)
     grid = np.deg2rad(np.arange(0.0, 360.0, 30.0))
     order = np.argsort(np.abs((grid - yaw_now + np.pi) % (2 * np.pi) - np.pi))
-    out = []
-    for a in grid[order]:
-        c, s = np.cos(a), np.sin(a)
-        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        out.append(Rz @ R_TOP_DOWN)
-    return out
+    return [top_down_at(float(a)) for a in grid[order]]
+
+
+def top_down_at(heading: float) -> NDArray[np.float64]:
+    """The top-down TCP orientation (approach along the robot's -z) whose closing (x) axis
+    has ``heading``, rad."""
+    c, s = np.cos(heading), np.sin(heading)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return Rz @ R_TOP_DOWN
 
 
 def find_place_pose(

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from affordgrasp.affordances import PullAffordance
 from affordgrasp.execution._feasibility import GraspPlan, plan_grasp, turn_about_y
 from affordgrasp.execution._kinematics import ArmKinematics
-from affordgrasp.execution._placing import R_TOP_DOWN
+from affordgrasp.execution._placing import top_down_at
 from affordgrasp.geometry import SE3
 from affordgrasp.robot import Arm
 
@@ -162,13 +162,13 @@ def _press_poses(
     if pull.tool == "palm":
         p = pull.contact - np.array([0.0, 0.0, palm_depth])
         return [
-            SE3.from_rotation_and_translation(_top_down(np.deg2rad(h)), p) for h in headings_deg
+            SE3.from_rotation_and_translation(top_down_at(np.deg2rad(h)), p) for h in headings_deg
         ]
     # The fingers (the TCP's x) point at the wall: against the drag.
     heading = float(np.arctan2(-pull.direction[1], -pull.direction[0]))
     out = []
     for tilt in fingertip_tilts_deg:
-        R = _top_down(heading) @ turn_about_y(float(tilt))
+        R = top_down_at(heading) @ turn_about_y(float(tilt))
         p = (
             pull.contact
             - fingertip_offset(kinematics, arm, R)
@@ -176,10 +176,3 @@ def _press_poses(
         )
         out.append(SE3.from_rotation_and_translation(R, p))
     return out
-
-
-def _top_down(heading: float) -> NDArray[np.float64]:
-    """The top-down hand (approach along the robot's -z) with its closing axis at ``heading``."""
-    c, s = np.cos(heading), np.sin(heading)
-    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return Rz @ R_TOP_DOWN
