@@ -529,6 +529,82 @@ def test_a_pipe_against_the_near_wall_is_raked_away_by_the_fingertips(world: Wor
     assert np.max(np.abs(robot.arm_joint_positions(ARM) - q0)) < 0.02
 
 
+def _rake_peak_force(world: World, press_force: float) -> float:
+    """The largest wrist force, N, while the fingertips rake a pipe lying 1 cm from the near
+    wall with ``ExecutorConfig(press_force=press_force)``; the rake must succeed."""
+    from affordgrasp.affordances import pull_affordances
+    from affordgrasp.execution import plan_pull
+
+    box = world.cell.source_box
+    world.restore()
+    robot = world.robot
+    _lay_pipe(world.cell, (box.center[0] - box.size[0] / 2 + PIPE_RADIUS + 0.01, 0.05), along="y")
+    frames = [robot.capture() for _ in range(3)]
+    pipeline = Pipeline(SceneSpec(frames[0].T_robot_camera, box, frames[0].intrinsics))
+    for frame in frames:
+        result = pipeline.process(frame.cloud_camera)
+    assert result.segmentation is not None
+    tips = [p for p in pull_affordances(result.segmentation, box) if p.tool == "fingertips"]
+    plan = plan_pull(world.kinematics, tips[0], ARM, q_current=robot.arm_joint_positions(ARM))
+    assert plan is not None
+    executor = GraspExecutor(
+        robot, world.kinematics, config=ExecutorConfig(press_force=press_force)
+    )
+    phase = {"now": Phase.PRE_POSE}
+    peak = [0.0]
+
+    def watch() -> bool:
+        if phase["now"] == Phase.DRAG:
+            peak[0] = max(peak[0], float(np.linalg.norm(robot.wrist_wrench(ARM)[:3])))
+        return False
+
+    report = executor.pull(plan, abort=watch, on_phase=lambda p: phase.update(now=p))
+    assert report.outcome_hint == "pulled", report.detail
+    return peak[0]
+
+
+def test_a_pull_presses_only_as_hard_as_press_force(world: World) -> None:
+    """The fingertip rake of a pipe against the near wall, once pressing until the wrist force
+    has grown by 20 N, once as deep as ``press_depth`` goes: the wrist force during the drag
+    stays near 20 N in the first and runs past 60 N in the second (on a heavier object the
+    arm stalls so, at over 100 N, and drags nothing)."""
+    limited, unlimited = _rake_peak_force(world, 20.0), _rake_peak_force(world, 1e6)
+    assert limited < 30.0 and unlimited > 60.0, (limited, unlimited)
+
+
+def test_an_object_unseen_after_the_lift_is_planned_for_as_it_lay_in_the_box() -> None:
+    """A 40 cm pipe lying in the box, grasped from above at its middle, and another object
+    beside it: before the lift the executor allows for the pipe swinging down by half its
+    length (``held_reach``); as it lay, rigid in the hand, it hangs only its diameter and a
+    margin below the TCP, and its points ride in the TCP frame."""
+    from affordgrasp.execution._held import HELD_MARGIN, held_as_it_lay, held_reach
+
+    rng = np.random.default_rng(3)
+    floor = 0.80
+    pipe = np.c_[
+        rng.uniform(0.45, 0.85, 800), rng.normal(0.0, 0.01, 800), floor + rng.uniform(0, 0.05, 800)
+    ]
+    other = np.c_[
+        rng.uniform(0.5, 0.6, 200), rng.uniform(0.2, 0.3, 200), floor + rng.uniform(0, 0.1, 200)
+    ]
+    obstacles = SeenObstacles(np.vstack([pipe, other]), np.r_[np.zeros(800), np.ones(200)])
+    centre = np.array([0.65, 0.0, floor + 0.04])
+    T = grasp_frame(centre, np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]))
+    a = GraspAffordance(T, width=0.05, segment=0)
+    T_closed = SE3.from_rotation_and_translation(
+        a.T_robot_grasp.rotation(), [0.65, 0.0, floor + 0.04]
+    )
+    assert held_reach(a, obstacles, max_hang=0.35) > 0.19
+    held = held_as_it_lay(a, obstacles, T_closed)
+    assert held is not None and held.seen is None
+    assert held.hang == pytest.approx(0.04 + HELD_MARGIN, abs=0.005)
+    assert held.side == pytest.approx(0.20 + HELD_MARGIN, abs=0.01)
+    assert held.points_tcp is not None and len(held.points_tcp) <= 800
+    back = T_closed.apply(held.points_tcp)
+    assert np.all(np.abs(back[:, 1]) < 0.05), "only the pipe's points"
+    assert held_as_it_lay(a, None, T_closed) is None
+
+
 def test_held_points_are_the_object_seen_clear_of_the_rim() -> None:
     """held_points keeps the lifted object's points (near the hand, above the rim) and refuses
     an object seen reaching down to the rim, a few stray points and points far from the hand."""

@@ -435,3 +435,86 @@ def test_body_spheres_cover_every_arm_and_hand_geom(kin: ArmKinematics) -> None:
             dist = np.linalg.norm(world[:, None] - spheres[None, :, :3], axis=2)
             assert (dist <= spheres[None, :, 3] + 1e-9).any(axis=1).all(), m.geom(g).name
         assert spheres[:, 3].max() < 0.15
+
+
+def test_a_grasp_labelled_feasible_is_one_its_arm_can_lift_straight_out(
+    kin: ArmKinematics,
+) -> None:
+    """A state from `make demo` (seed 1): the right arm, its joints where an earlier grasp left
+    them, and a grasp across a cable canal 15 cm from the wall nearest the robot. One IK at the
+    lift's top, seeded at the pre-pose, finds a solution on another branch; the executor's lift,
+    each IK seeded with the last, runs into the first joint's limit and fails 25 cm up. The
+    labels follow the lift as the executor does, so that arm is not labelled able to take it;
+    the left arm is, and its lift clears the rim."""
+    from affordgrasp.execution import ExecutorConfig
+    from affordgrasp.execution._feasibility import plan_grasp, turn_about_y
+    from affordgrasp.execution._held import HeldObject
+    from affordgrasp.execution._motion import ArmState, MotionPlanner, placing_demonstration
+    from affordgrasp.execution._report import PhaseFailure
+    from affordgrasp.execution._vmp import VMP
+
+    planner = MotionPlanner(kin, ExecutorConfig(), VMP().fit(placing_demonstration()))
+    R = np.array([[1.0, -0.0063, 0.0], [-0.0063, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    T = SE3.from_rotation_and_translation(R, [0.5308, -0.0828, 0.8125])
+    q_right = np.array([1.1891, 0.9709, 0.6779, 0.7691, 1.2310, -3.0502, -0.1521, -1.5199])
+    for arm, q_current in (("right", q_right), ("left", kin.home("left"))):
+        other = "left" if arm == "right" else "right"
+        plan = plan_grasp(kin, T, arm, q_current=q_current, q_other=kin.park(other))
+        assert plan.feasible == (arm == "left"), plan.reason
+        if plan.feasible:
+            state = ArmState(
+                arm, kin.park(other), True, ExecutorConfig().path_tolerance, HeldObject()
+            )
+            lift = planner.lift(plan.q_grasp, state)
+            assert lift is not None
+            assert kin.fk(arm, lift.q[-1]).translation[2] >= DEFAULT_SOURCE_BOX.top_z + 0.04
+    # The right arm at that grasp (turned -15° and flipped, as it was in the demo) cannot be
+    # lifted straight out, though its grasp, its pre-pose and its lift's top each solve alone.
+    T_tcp = SE3.from_rotation_and_translation(
+        T.rotation() @ np.diag([-1.0, -1.0, 1.0]) @ turn_about_y(-15.0), T.translation
+    )
+    ik = kin.solve_ik("right", T_tcp, q_seed=q_right, restarts=0)
+    assert ik.success
+    top = SE3.from_rotation_and_translation(
+        T_tcp.rotation(), T.translation + np.array([0.0, 0.0, 0.26])
+    )
+    assert kin.solve_ik("right", top, q_seed=ik.q).success
+    state = ArmState("right", kin.park("left"), True, ExecutorConfig().path_tolerance, HeldObject())
+    with pytest.raises(PhaseFailure, match="lift"):
+        planner.lift(ik.q, state)
+
+
+def test_a_retreat_blocked_by_the_other_hand_rises_as_far_as_it_is_free(
+    kin: ArmKinematics,
+) -> None:
+    """The right hand 5 cm over the box floor, the left hand held 22 cm above it. The straight
+    way up to the safe height meets the left hand (``straight_up`` names it), and the
+    recovery's ``rise`` stops short of it, well off the floor, where it would otherwise swing
+    the open hand back through what it touched. With the left arm parked, both go all the way."""
+    from affordgrasp.execution import ExecutorConfig
+    from affordgrasp.execution._feasibility import straight_up, sweep_top
+    from affordgrasp.execution._held import HeldObject
+    from affordgrasp.execution._motion import ArmState, MotionPlanner, placing_demonstration
+    from affordgrasp.execution._placing import top_down_at
+    from affordgrasp.execution._vmp import VMP
+
+    planner = MotionPlanner(kin, ExecutorConfig(), VMP().fit(placing_demonstration()))
+    box = DEFAULT_SOURCE_BOX
+    T = SE3.from_rotation_and_translation(top_down_at(np.pi / 2), [0.62, 0.05, box.floor_z + 0.05])
+    q = kin.solve_ik("right", T, q_seed=kin.home("right")).q
+    z_safe = sweep_top(kin, T)
+    above = T.translation + np.array([0.0, 0.0, 0.22])
+    block = SE3.from_rotation_and_translation(top_down_at(0.0), above)
+    q_block = kin.solve_ik("left", block, q_seed=kin.home("left")).q
+    assert not kin.collisions("right", q, q_other=q_block)
+    for q_left, free in ((kin.park("left"), True), (q_block, False)):
+        _, why, _ = straight_up(kin, "right", T, q, z_safe, q_other=q_left, along=True)
+        rise = planner.rise(q, ArmState("right", q_left, False, 0.0, HeldObject()), z_safe)
+        assert rise is not None
+        top = kin.fk("right", rise.q[-1]).translation[2]
+        if free:
+            assert why is None
+            assert top == pytest.approx(z_safe, abs=1e-3)
+        else:
+            assert why is not None and "left_" in why, why
+            assert T.translation[2] + 0.08 < top < block.translation[2] - 0.03

@@ -61,8 +61,13 @@ class ExecutorConfig:
         lift_speed: Peak TCP speed of the lift.
         empty_closure: A closed hand at or above this closure holds nothing.
         via_clearance: Height of the transport's via-point above the higher end point.
-        press_depth: On a pull, how far the TCP goes on down after the palm met the object,
-            m: the servos' stiffness turns it into the normal force that drags by friction.
+        press_depth: On a pull, how far at most the TCP goes on down after the palm met the
+            object, m: the servos' stiffness turns it into the normal force that drags by
+            friction.
+        press_force: The press stops sooner, once the wrist force has grown by this much
+            from the touch, N: enough to drag an object of about 2 kg by the hand's friction
+            (twice the box floor's), and far below the hundred-odd newtons at which the arm
+            stalls on the object it presses.
         drag_speed: TCP speed of a pull's drag, m/s.
         drag_force: Change of the wrist force (N) from the loaded press that stops a drag: the
             object met a wall or another object.
@@ -112,6 +117,7 @@ class ExecutorConfig:
     max_hang: float = 0.35
     look_after_lift: bool = True
     press_depth: float = 0.015
+    press_force: float = 60.0
     drag_speed: float = 0.05
     drag_force: float = 80.0
     release_time: float = 0.4
@@ -150,6 +156,7 @@ class ExecutorConfig:
             "idle_joint_speed",
             "drag_speed",
             "drag_force",
+            "press_force",
         )
         for name in positive:
             v = getattr(self, name)

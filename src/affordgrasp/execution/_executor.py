@@ -17,13 +17,16 @@
 - LIFT: straight up; a hand that closed on nothing is empty, and the grasp "missed".
 - TRANSPORT: a VMP (fitted once to a lift-carry-lower demonstration) from the lift to above
   the target box, through a via-point above the rims; orientation slerped. A hand that
-  becomes empty on the way "dropped" the object.
+  becomes empty on the way "dropped" the object. When the camera did not see the object
+  after the lift and no transport clears its whole reach, it is planned again for the object
+  as it lay in the box, rigid in the hand (``held_as_it_lay``).
 - RELEASE: the hand opens over the target box.
 - RETURN: back to the joint positions the arm had when ``execute`` was called (and the idle
   arm to its own, if it was parked).
 
 An abort (the ``abort`` callable, polled every tick) or a failure in any phase opens the hand,
-lifts it straight out of the box it is in and returns the arm to its initial pose.
+lifts it straight out of the box it is in (where the way up is blocked, as far as it is free)
+and returns the arm to its initial pose.
 
 Everything the executor decides from is what a real robot has: joint positions, its own
 kinematics (``ArmKinematics``), the wrist F/T sensor, the hand closure and the known boxes.
@@ -39,6 +42,7 @@ drag are in ``_pulling``; the phases, the configuration and the report in ``_con
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 
 import numpy as np
@@ -47,16 +51,16 @@ from numpy.typing import NDArray
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.execution._config import ExecutorConfig, Phase
 from affordgrasp.execution._feasibility import GraspPlan
-from affordgrasp.execution._held import HeldObject, held_reach, measure_held
+from affordgrasp.execution._held import HeldObject, held_as_it_lay, held_reach, measure_held
 from affordgrasp.execution._kinematics import ArmKinematics
-from affordgrasp.execution._motion import MotionPlanner, placing_demonstration
+from affordgrasp.execution._motion import ArmState, MotionPlanner, placing_demonstration
 from affordgrasp.execution._placing import can_place
 from affordgrasp.execution._pull_plan import PullPlan
 from affordgrasp.execution._pulling import press_and_drag
 from affordgrasp.execution._report import ExecutionError, ExecutionReport, PhaseFailure
 from affordgrasp.execution._run import Run
 from affordgrasp.execution._seen import SeenObstacles
-from affordgrasp.execution._trajectory import straight_joint_move
+from affordgrasp.execution._trajectory import Trajectory, straight_joint_move
 from affordgrasp.execution._vmp import VMP
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.robot import Arm, Robot
@@ -136,6 +140,7 @@ class GraspExecutor:
             run.enter(Phase.CLOSE)
             run.hand_closed = True
             self._close(run)
+            T_closed = self.kinematics.fk(arm, run.q())
             run.enter(Phase.LIFT)
             self._lift(run)
             closure = self.robot.hand_closure(arm)
@@ -158,7 +163,12 @@ class GraspExecutor:
                 if note is not None:
                     run.event("held", note)
             run.enter(Phase.TRANSPORT)
-            self._transport(run, target_box)
+            as_it_lay = (
+                None
+                if run.held.seen is not None
+                else held_as_it_lay(affordance, obstacles, T_closed)
+            )
+            self._transport(run, target_box, as_it_lay)
             run.enter(Phase.RELEASE)
             self._release(run)
             run.enter(Phase.RETURN)
@@ -396,23 +406,42 @@ class GraspExecutor:
 
         run.follow(traj, guard=guard)
 
-    def _transport(self, run: Run, target_box: BoxSpec) -> None:
+    def _transport(
+        self, run: Run, target_box: BoxSpec, as_it_lay: HeldObject | None = None
+    ) -> None:
         """VMP from the lift to above the target box, through a via-point over the rims; if
-        that path would hit something known (the other arm), a collision-free joint path."""
+        that path would hit something known (the other arm), a collision-free joint path.
+        When neither exists for the held object as estimated, and ``as_it_lay`` is given (the
+        object unseen after the lift, see ``held_as_it_lay``), planned again for that."""
         c = self.config
         q_now = run.q()
         T_now = self.kinematics.fk(run.arm, q_now)
-        state = run.state()
-        T_place, q_place = self.motion.place_pose(target_box, T_now.rotation(), q_now, state)
-        # The via-point clears the rims by the held object's reach if the arm gets there, else
-        # by as much of it as it can; the joint path, blind to what the hand holds, is last.
-        traj, reason = self.motion.vmp_transport(T_now, T_place, q_now, state)
-        trajs = [traj] if traj is not None else []
-        if traj is None:
+
+        def plan(state: ArmState) -> list[Trajectory]:
+            T_place, q_place = self.motion.place_pose(target_box, T_now.rotation(), q_now, state)
+            # The via-point clears the rims by the held object's reach if the arm gets there,
+            # else by as much of it as it can; the joint path, blind to what the hand holds, is
+            # last.
+            traj, reason = self.motion.vmp_transport(T_now, T_place, q_now, state)
+            if traj is not None:
+                return [traj]
             run.event("replanned", f"VMP path unusable ({reason}); joint path instead")
-            trajs = self.motion.held_joint_transport(
+            return self.motion.held_joint_transport(
                 q_now, T_now, T_place, q_place, target_box, state
             )
+
+        try:
+            trajs = plan(run.state())
+        except PhaseFailure as failure:
+            if failure.code != "unreachable" or as_it_lay is None:
+                raise
+            run.event(
+                "replanned",
+                f"{failure.detail}; again with the object as it lay, rigid in the hand "
+                f"(hang {as_it_lay.hang:.3f} m, was {run.held.hang:.3f} m)",
+            )
+            run.held = as_it_lay
+            trajs = plan(run.state())
         collision = run.collision_guard("transport")
 
         def guard() -> bool:
@@ -475,6 +504,12 @@ class GraspExecutor:
             except PhaseFailure:
                 if not run.recovering:
                     raise
+                # Recovering: up as far as the arm gets, so that the joint move back does not
+                # sweep the open hand through what it was touching.
+                partial = self.motion.rise(run.q(), run.state(), z_safe)
+                if partial is not None:
+                    with contextlib.suppress(PhaseFailure):
+                        run.follow(partial)
         try:
             run.follow(self.motion.joint_move(run.q(), run.q_initial, "return", run.state()))
         except PhaseFailure:

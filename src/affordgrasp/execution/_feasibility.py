@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from affordgrasp.affordances import FeasibilityLabels, GraspAffordance
 from affordgrasp.errors import InputError
-from affordgrasp.execution._kinematics import ARMS, R_FLIP_Z, ArmKinematics
+from affordgrasp.execution._kinematics import ARMS, BRANCH_JUMP_RAD, R_FLIP_Z, ArmKinematics
 from affordgrasp.execution._placing import SAFE_HEIGHT, can_place
 from affordgrasp.execution._seen import SeenObstacles
 from affordgrasp.geometry import SE3, BoxSpec
@@ -51,6 +51,9 @@ DEFAULT_ROLLS_DEG: tuple[float, ...] = (45.0, 50.0, 40.0)
 # Choosing between two feasible arms: the one on the object's side unless the other's joints
 # move this much less, rad.
 SIDE_PREFERENCE_RAD = 1.0
+
+# Steps of ``straight_up``, m: the executor's own lifts and retreats step 1 cm at a time.
+UP_STEP = 0.01
 
 
 @dataclass(frozen=True)
@@ -169,7 +172,7 @@ def _low_over_floor(kinematics: ArmKinematics, p: NDArray[np.float64]) -> bool:
     return box is not None and bool(p[2] - box.floor_z < LEVEL_BELOW)
 
 
-def _sweep_top(kinematics: ArmKinematics, T_pre: SE3) -> float:
+def sweep_top(kinematics: ArmKinematics, T_pre: SE3) -> float:
     """TCP height from which the hand comes down to the pre-pose: the safe height over the box
     below it, or the pre-pose itself."""
     p = T_pre.translation
@@ -244,7 +247,7 @@ def plan_grasp(
     first_hit: str | None = None
     for T_tcp, flipped, tilt, roll in variants:
         T_pre = prepose_of(T_tcp, prepose_offset)
-        top_z = _sweep_top(kinematics, T_pre)
+        top_z = sweep_top(kinematics, T_pre)
         swept = kinematics.hand_sweep_collisions(arm, T_tcp, top_z=top_z)
         if swept is not None:
             h, hits = swept
@@ -334,18 +337,50 @@ def _plan_variant(
         if ik.contacts:
             return plan(ik_g.q, ik_p.q, True, False, f"{what}: {ik.contacts[0]}")
     if lift_z > T_pre.translation[2]:
-        # The lift goes on above the pre-pose with the hand closed: the arm must clear the
-        # robot itself (the other arm) up there too.
-        T_lift = SE3.from_rotation_and_translation(
-            T_tcp.rotation(), [*T_tcp.translation[:2], lift_z]
+        # The lift goes on straight up above the pre-pose with the hand closed, as the
+        # executor lifts: the arm must follow that line and clear the robot itself (the
+        # other arm) up there too.
+        _, why, reachable = straight_up(
+            kin, arm, T_pre, ik_p.q, lift_z, q_other=q_other, hand_closed=True
         )
-        ik_l = kin.solve_ik(arm, T_lift, q_seed=ik_p.q, restarts=0)
-        if not ik_l.success:
-            return plan(ik_g.q, ik_p.q, False, False, f"lift: {ik_l.reason}")
-        hits = kin.collisions(arm, ik_l.q, q_other=q_other, hand_closed=True)
-        if hits:
-            return plan(ik_g.q, ik_p.q, True, False, f"lift: {hits[0]}")
+        if why is not None:
+            return plan(ik_g.q, ik_p.q, reachable, False, f"lift: {why}")
     return plan(ik_g.q, ik_p.q, True, True, None)
+
+
+def straight_up(
+    kin: ArmKinematics,
+    arm: Arm,
+    T_from: SE3,
+    q_from: NDArray[np.float64],
+    z_to: float,
+    *,
+    q_other: ArrayLike | None = None,
+    hand_closed: bool = False,
+    along: bool = False,
+) -> tuple[NDArray[np.float64], str | None, bool]:
+    """Follow the TCP straight up from ``T_from`` (joints ``q_from``) to height ``z_to``, m,
+    in ``UP_STEP`` steps, each IK seeded with the last as the executor moves: (the joint
+    positions at the top, None, True) when the arm gets there without jumping between IK
+    branches and without touching the boxes or the robot at the top (``along``: also every
+    third step, as the executor checks its paths), else (the last positions reached, why
+    not, whether IK got all the way)."""
+    p = T_from.translation
+    q = q_from
+    n = max(1, int(np.ceil((z_to - p[2]) / UP_STEP)))
+    for k, z in enumerate(np.linspace(p[2], z_to, n + 1)[1:]):
+        T = SE3.from_rotation_and_translation(T_from.rotation(), [p[0], p[1], z])
+        ik = kin.solve_ik(arm, T, q_seed=q, restarts=0)
+        if not ik.success:
+            return q, ik.reason, False
+        if np.max(np.abs(ik.q - q)) > BRANCH_JUMP_RAD:
+            return q, f"the arm would jump between IK branches {z - p[2]:.2f} m up", False
+        q = ik.q
+        if k == n - 1 or (along and k % 3 == 2):
+            hits = kin.collisions(arm, q, q_other=q_other, hand_closed=hand_closed)
+            if hits:
+                return q, f"{hits[0]}, {z - p[2]:.2f} m up", True
+    return q, None, True
 
 
 def _joint_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:

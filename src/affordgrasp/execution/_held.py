@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.execution._kinematics import ArmKinematics
 from affordgrasp.execution._seen import SeenObstacles
-from affordgrasp.geometry import BoxSpec
+from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.perception import self_filter
 from affordgrasp.robot import Arm, Robot
 
@@ -205,6 +205,29 @@ def measure_held(
         points_tcp=points_tcp,
     )
     return measured, f"the held object reaches {down:.3f} m below and {side:.3f} m beside the hand"
+
+
+def held_as_it_lay(
+    affordance: GraspAffordance, obstacles: SeenObstacles | None, T_robot_tcp_closed: SE3
+) -> HeldObject | None:
+    """The object as the camera saw it before the grasp, rigid in the hand that closed at
+    ``T_robot_tcp_closed``: a lift straight up keeps it so unless it swings. ``hang`` and
+    ``side`` are its extent from the TCP plus ``HELD_MARGIN``; None without its segment.
+
+    The executor's fallback when the object is not seen after the lift: the segment's whole
+    reach as the hang (``held_reach``) allows for any swing, and sometimes leaves no transport
+    at all."""
+    own = _own_points(affordance, obstacles)
+    if own is None or not len(own):
+        return None
+    p = T_robot_tcp_closed.translation
+    down, side = held_extent(own, p)
+    step = max(1, len(own) // _HELD_SAMPLES)
+    return HeldObject(
+        hang=down + HELD_MARGIN,
+        side=side + HELD_MARGIN,
+        points_tcp=T_robot_tcp_closed.inverse().apply(own[::step]),
+    )
 
 
 def held_clash(

@@ -34,6 +34,10 @@ R_FLIP_Z = np.diag([-1.0, -1.0, 1.0])
 _LIBRARY_SIZE = 4000
 _SEED_M_PER_RAD = 0.15
 
+# Largest joint step, rad, between the IK solutions of two neighbouring poses (about 1 cm
+# apart) of a Cartesian path: a larger one means the arm would jump between IK branches.
+BRANCH_JUMP_RAD = 0.5
+
 
 @dataclass(frozen=True)
 class IKResult:

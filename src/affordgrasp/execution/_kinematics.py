@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from affordgrasp.errors import InputError
 from affordgrasp.execution import _collision, _ik, _paths
 from affordgrasp.execution._collision import Contact
-from affordgrasp.execution._ik import R_FLIP_Z, IKResult, rotation_angle
+from affordgrasp.execution._ik import BRANCH_JUMP_RAD, R_FLIP_Z, IKResult, rotation_angle
 from affordgrasp.execution._selfmodel import (
     ARMS,
     MAX_EXTRA_CLEARANCE,
@@ -39,6 +39,7 @@ from affordgrasp.robot import Arm
 
 __all__ = [
     "ARMS",
+    "BRANCH_JUMP_RAD",
     "MAX_EXTRA_CLEARANCE",
     "N_ARM_JOINTS",
     "R_FLIP_Z",

@@ -25,7 +25,7 @@ from affordgrasp.affordances import GraspAffordance
 from affordgrasp.execution._config import ExecutorConfig
 from affordgrasp.execution._feasibility import GraspPlan, plan_grasp, tcp_pose_from_labels
 from affordgrasp.execution._held import HELD_MARGIN, HeldObject, held_clash
-from affordgrasp.execution._kinematics import ArmKinematics, rotation_angle
+from affordgrasp.execution._kinematics import BRANCH_JUMP_RAD, ArmKinematics, rotation_angle
 from affordgrasp.execution._placing import find_place_pose, top_down_rotations
 from affordgrasp.execution._report import FailureCode, PhaseFailure
 from affordgrasp.execution._seen import SeenObstacles
@@ -239,19 +239,41 @@ class MotionPlanner:
         arm would meet something known (the other arm) above the hand's own safe height, the
         lift ends there. None when it is blocked right away."""
         c = self.config
-        T_now = self.kinematics.fk(state.arm, q_start)
-        p = T_now.translation
+        p = self.kinematics.fk(state.arm, q_start).translation
         z_safe = self.safe_z(p, state)
-        z = max(p[2] + c.lift_height, z_safe)
-        T_up = SE3.from_rotation_and_translation(T_now.rotation(), [p[0], p[1], z])
-        n = max(2, int(np.ceil((z - p[2]) / 0.01)) + 1)
-        s = np.linspace(0.0, 1.0, n)
         # The hand itself must clear the rim; the extra height for what it holds is taken as
         # far as the arm reaches (the transport's via-point goes higher still).
-        z_needed = z_safe - state.held.hang
-        needed = int(np.searchsorted(p[2] + s * (z - p[2]), z_needed - 1e-9))
+        return self._up(
+            q_start, state, max(p[2] + c.lift_height, z_safe), z_safe - state.held.hang, "lift"
+        )
+
+    def rise(self, q_start: NDArray[np.float64], state: ArmState, z: float) -> Trajectory | None:
+        """Straight up towards height ``z``, m, as far as the arm gets without meeting anything
+        known: a retreat that cannot go all the way still takes the hand off what it touched
+        before the arm swings back. None when not even the first centimetre is free."""
+        p = self.kinematics.fk(state.arm, q_start).translation
+        return self._up(q_start, state, z, p[2], "retreat")
+
+    def _up(
+        self, q_start: NDArray[np.float64], state: ArmState, z: float, z_needed: float, what: str
+    ) -> Trajectory | None:
+        """Straight up to ``z`` at ``lift_speed``, ending early where the arm is blocked above
+        ``z_needed`` (blocked below it: ``PhaseFailure``)."""
+        c = self.config
+        T_now = self.kinematics.fk(state.arm, q_start)
+        p = T_now.translation
+        T_up = SE3.from_rotation_and_translation(T_now.rotation(), [p[0], p[1], z])
+        # 1 cm steps, one of them ending at ``z_needed`` itself: what must be reached is
+        # that height, not the next step past it (the labels check the lift up to it).
+        s_needed = float(np.clip((z_needed - p[2]) / max(z - p[2], 1e-9), 0.0, 1.0))
+        n_below = int(np.ceil(s_needed * (z - p[2]) / 0.01)) if s_needed > 0 else 0
+        n_above = max(1 if n_below == 0 else 0, int(np.ceil((1.0 - s_needed) * (z - p[2]) / 0.01)))
+        s = np.concatenate(
+            [np.linspace(0.0, s_needed, n_below + 1), np.linspace(s_needed, 1.0, n_above + 1)[1:]]
+        )
+        needed = n_below
         q_path = self.ik_path(
-            interpolate(T_now, T_up, s[1:]), q_start, "lift", state, truncate_after=needed - 1
+            interpolate(T_now, T_up, s[1:]), q_start, what, state, truncate_after=needed - 1
         )
         if len(q_path) < 2:
             return None
@@ -462,7 +484,7 @@ class MotionPlanner:
             problem = None
             if not ik.success:
                 problem = f"{what}: IK fails at {T}: {ik.reason}"
-            elif np.max(np.abs(ik.q - q)) > 0.5:
+            elif np.max(np.abs(ik.q - q)) > BRANCH_JUMP_RAD:
                 problem = f"{what}: the arm would jump between IK branches at {T}"
             elif optional or k % 3 == 2 or k == len(poses) - 1:
                 contacts = kin.collisions(

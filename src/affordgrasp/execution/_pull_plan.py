@@ -16,7 +16,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from affordgrasp.affordances import PullAffordance
-from affordgrasp.execution._feasibility import GraspPlan, plan_grasp, turn_about_y
+from affordgrasp.execution._feasibility import (
+    GraspPlan,
+    plan_grasp,
+    straight_up,
+    sweep_top,
+    turn_about_y,
+)
 from affordgrasp.execution._kinematics import ArmKinematics
 from affordgrasp.execution._placing import top_down_at
 from affordgrasp.geometry import SE3
@@ -90,8 +96,9 @@ def plan_pull(
     fingertip_tilts_deg: Sequence[float] = FINGERTIP_TILTS_DEG,
 ) -> PullPlan | None:
     """The first hand pose at which ``arm`` can press on ``pull.contact`` with ``pull.tool``
-    (pre-pose, contact, the hand's way down clear of the boxes) and drag all the way without
-    the hand or the arm touching a box or the robot; None when none works. The palm tries
+    (pre-pose, contact, the hand's way down clear of the boxes), drag all the way without
+    the hand or the arm touching a box or the robot, and from there rise straight out of the
+    box; None when none works. The palm tries
     ``headings_deg``; the fingertips point at the wall and try ``fingertip_tilts_deg``.
 
     Args:
@@ -144,7 +151,14 @@ def plan_pull(
         ik = kinematics.solve_ik(
             arm, T_end, q_seed=press.q_grasp, avoid_collisions=True, q_other=q_other
         )
-        if ik.success and not ik.contacts:
+        if not ik.success or ik.contacts:
+            continue
+        # The hand leaves the way it goes everywhere in the box: straight up, here from
+        # where the drag ends, past the other arm.
+        _, why, _ = straight_up(
+            kinematics, arm, T_end, ik.q, sweep_top(kinematics, T_end), q_other=q_other, along=True
+        )
+        if why is None:
             return PullPlan(press, T_end, ik.q)
     return None
 

@@ -74,6 +74,7 @@ class Run:
         self.recovering = False
         self.hand_closed = False
         self.held = HeldObject()
+        self.q_commanded: NDArray[np.float64] | None = None  # the last joint targets sent
         self._t_start = robot.time()
         self._deadline = np.inf
         self.q_initial = robot.arm_joint_positions(arm)
@@ -174,6 +175,7 @@ class Run:
         """One control tick: send the targets, let time pass, poll abort, check the timeout."""
         if q_target is not None:
             self.robot.set_arm_targets(self.arm, q_target)
+            self.q_commanded = np.asarray(q_target, dtype=np.float64)
         self.robot.wait(self.config.control_dt)
         abortable = not self.recovering and self.phase != Phase.RETURN
         if abortable and self._abort is not None and self._abort():
