@@ -508,7 +508,7 @@ def test_a_retreat_blocked_by_the_other_hand_rises_as_far_as_it_is_free(
     q_block = kin.solve_ik("left", block, q_seed=kin.home("left")).q
     assert not kin.collisions("right", q, q_other=q_block)
     for q_left, free in ((kin.park("left"), True), (q_block, False)):
-        _, why, _ = straight_up(kin, "right", T, q, z_safe, q_other=q_left, along=True)
+        why, _ = straight_up(kin, "right", T, q, z_safe, q_other=q_left, along=True)
         rise = planner.rise(q, ArmState("right", q_left, False, 0.0, HeldObject()), z_safe)
         assert rise is not None
         top = kin.fk("right", rise.q[-1]).translation[2]

@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from affordgrasp.affordances import FeasibilityLabels, GraspAffordance
 from affordgrasp.errors import InputError
-from affordgrasp.execution._kinematics import ARMS, BRANCH_JUMP_RAD, R_FLIP_Z, ArmKinematics
+from affordgrasp.execution._kinematics import ARMS, R_FLIP_Z, ArmKinematics
 from affordgrasp.execution._placing import SAFE_HEIGHT, can_place
 from affordgrasp.execution._seen import SeenObstacles
 from affordgrasp.geometry import SE3, BoxSpec
@@ -340,7 +340,7 @@ def _plan_variant(
         # The lift goes on straight up above the pre-pose with the hand closed, as the
         # executor lifts: the arm must follow that line and clear the robot itself (the
         # other arm) up there too.
-        _, why, reachable = straight_up(
+        why, reachable = straight_up(
             kin, arm, T_pre, ik_p.q, lift_z, q_other=q_other, hand_closed=True
         )
         if why is not None:
@@ -358,29 +358,32 @@ def straight_up(
     q_other: ArrayLike | None = None,
     hand_closed: bool = False,
     along: bool = False,
-) -> tuple[NDArray[np.float64], str | None, bool]:
-    """Follow the TCP straight up from ``T_from`` (joints ``q_from``) to height ``z_to``, m,
-    in ``UP_STEP`` steps, each IK seeded with the last as the executor moves: (the joint
-    positions at the top, None, True) when the arm gets there without jumping between IK
-    branches and without touching the boxes or the robot at the top (``along``: also every
-    third step, as the executor checks its paths), else (the last positions reached, why
-    not, whether IK got all the way)."""
+) -> tuple[str | None, bool]:
+    """Whether the TCP can go straight up from ``T_from`` (joints ``q_from``) to height
+    ``z_to``, m, in ``UP_STEP`` steps as the executor moves (``ArmKinematics.ik_along``):
+    clear of the boxes and the robot at the top (``along``: also every third step, as the
+    executor checks its paths). (None, True) when it can, else (why not, whether IK got all
+    the way)."""
     p = T_from.translation
-    q = q_from
     n = max(1, int(np.ceil((z_to - p[2]) / UP_STEP)))
-    for k, z in enumerate(np.linspace(p[2], z_to, n + 1)[1:]):
-        T = SE3.from_rotation_and_translation(T_from.rotation(), [p[0], p[1], z])
-        ik = kin.solve_ik(arm, T, q_seed=q, restarts=0)
-        if not ik.success:
-            return q, ik.reason, False
-        if np.max(np.abs(ik.q - q)) > BRANCH_JUMP_RAD:
-            return q, f"the arm would jump between IK branches {z - p[2]:.2f} m up", False
-        q = ik.q
-        if k == n - 1 or (along and k % 3 == 2):
-            hits = kin.collisions(arm, q, q_other=q_other, hand_closed=hand_closed)
-            if hits:
-                return q, f"{hits[0]}, {z - p[2]:.2f} m up", True
-    return q, None, True
+    heights = np.linspace(p[2], z_to, n + 1)[1:]
+    poses = [SE3.from_rotation_and_translation(T_from.rotation(), [p[0], p[1], z]) for z in heights]
+    walk = kin.ik_along(
+        arm,
+        poses,
+        q_from,
+        check=lambda k: k == n - 1 or (along and k % 3 == 2),
+        q_other=q_other,
+        hand_closed=hand_closed,
+    )
+    if walk.failed is None:
+        return None, True
+    up = heights[walk.failed] - p[2]
+    if walk.problem == "ik":
+        return walk.reason, False
+    if walk.problem == "jump":
+        return f"the arm would jump between IK branches {up:.2f} m up", False
+    return f"{walk.contact}, {up:.2f} m up", True
 
 
 def _joint_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:

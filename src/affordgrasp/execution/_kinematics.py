@@ -14,7 +14,9 @@ The pieces live in one module each, and ``ArmKinematics`` delegates to them:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,17 +41,37 @@ from affordgrasp.robot import Arm
 
 __all__ = [
     "ARMS",
-    "BRANCH_JUMP_RAD",
     "MAX_EXTRA_CLEARANCE",
     "N_ARM_JOINTS",
     "R_FLIP_Z",
     "ArmKinematics",
     "Contact",
     "IKResult",
+    "IKWalk",
     "KinematicsConfig",
     "RigidGeom",
     "rotation_angle",
 ]
+
+
+@dataclass(frozen=True)
+class IKWalk:
+    """IK along a Cartesian path, pose by pose (``ArmKinematics.ik_along``).
+
+    Attributes:
+        q: (K + 1, 8) the start, then the solution of each pose reached, rad.
+        failed: Index of the first pose not reached, None when all were.
+        problem: Why not: "ik" (no solution), "jump" (the solution is more than
+            ``BRANCH_JUMP_RAD`` from the last: another IK branch) or "collision".
+        reason: The IK's reason for "ik".
+        contact: The first contact for "collision".
+    """
+
+    q: NDArray[np.float64]
+    failed: int | None = None
+    problem: Literal["ik", "jump", "collision"] | None = None
+    reason: str | None = None
+    contact: Contact | None = None
 
 
 class ArmKinematics:
@@ -176,6 +198,41 @@ class ArmKinematics:
             avoid_collisions=avoid_collisions,
             q_other=q_other,
         )
+
+    def ik_along(
+        self,
+        arm: Arm,
+        poses: Sequence[SE3],
+        q_start: ArrayLike,
+        *,
+        seeds: Sequence[NDArray[np.float64]] | None = None,
+        check: Callable[[int], bool] = lambda k: True,
+        q_other: ArrayLike | None = None,
+        hand_closed: bool = False,
+        tolerance: float = 0.0,
+    ) -> IKWalk:
+        """Solve IK for ``poses`` in order from ``q_start`` (8,), rad, as a Cartesian move is
+        driven: each seeded with the last solution (or ``seeds[k]``), no restarts, and no
+        joint step over ``BRANCH_JUMP_RAD``; at the poses where ``check(k)`` the solution
+        must also be free (:meth:`collisions` with ``q_other``, ``hand_closed``,
+        ``tolerance``). Stops at the first pose that fails."""
+        q = np.asarray(q_start, dtype=np.float64)
+        qs = [q]
+        for k, T in enumerate(poses):
+            ik = self.solve_ik(arm, T, q_seed=q if seeds is None else seeds[k], restarts=0)
+            if not ik.success:
+                return IKWalk(np.asarray(qs), k, "ik", reason=ik.reason)
+            if np.max(np.abs(ik.q - q)) > BRANCH_JUMP_RAD:
+                return IKWalk(np.asarray(qs), k, "jump")
+            if check(k):
+                hits = self.collisions(
+                    arm, ik.q, q_other=q_other, hand_closed=hand_closed, tolerance=tolerance
+                )
+                if hits:
+                    return IKWalk(np.asarray(qs), k, "collision", contact=hits[0])
+            q = ik.q
+            qs.append(q)
+        return IKWalk(np.asarray(qs))
 
     def collisions(
         self,

@@ -25,7 +25,7 @@ from affordgrasp.affordances import GraspAffordance
 from affordgrasp.execution._config import ExecutorConfig
 from affordgrasp.execution._feasibility import GraspPlan, plan_grasp, tcp_pose_from_labels
 from affordgrasp.execution._held import HELD_MARGIN, HeldObject, held_clash
-from affordgrasp.execution._kinematics import BRANCH_JUMP_RAD, ArmKinematics, rotation_angle
+from affordgrasp.execution._kinematics import ArmKinematics, rotation_angle
 from affordgrasp.execution._placing import find_place_pose, top_down_rotations
 from affordgrasp.execution._report import FailureCode, PhaseFailure
 from affordgrasp.execution._seen import SeenObstacles
@@ -472,37 +472,32 @@ class MotionPlanner:
         failing it. ``tolerance``: overlaps with the known boxes allowed (default
         ``state.tolerance``).
         """
-        kin = self.kinematics
-        qs = [q_start]
-        q = q_start
-        for k, T in enumerate(poses):
-            seed = q
-            if q_goal is not None and s is not None:
-                seed = q_start + s[k] * (q_goal - q_start)
-            optional = truncate_after is not None and k > truncate_after
-            ik = kin.solve_ik(state.arm, T, q_seed=seed, restarts=0)
-            problem = None
-            if not ik.success:
-                problem = f"{what}: IK fails at {T}: {ik.reason}"
-            elif np.max(np.abs(ik.q - q)) > BRANCH_JUMP_RAD:
-                problem = f"{what}: the arm would jump between IK branches at {T}"
-            elif optional or k % 3 == 2 or k == len(poses) - 1:
-                contacts = kin.collisions(
-                    state.arm,
-                    ik.q,
-                    q_other=state.q_other,
-                    hand_closed=state.hand_closed,
-                    tolerance=state.tolerance if tolerance is None else tolerance,
-                )
-                if contacts:
-                    problem = f"{what}: the path collides: {contacts[0]}"
-            if problem is not None:
-                if optional:
-                    break
-                raise PhaseFailure("unreachable", problem)
-            q = ik.q
-            qs.append(q)
-        return np.asarray(qs)
+        seeds = None
+        if q_goal is not None and s is not None:
+            seeds = [q_start + s_k * (q_goal - q_start) for s_k in s[: len(poses)]]
+
+        def optional(k: int) -> bool:
+            return truncate_after is not None and k > truncate_after
+
+        walk = self.kinematics.ik_along(
+            state.arm,
+            poses,
+            q_start,
+            seeds=seeds,
+            check=lambda k: optional(k) or k % 3 == 2 or k == len(poses) - 1,
+            q_other=state.q_other,
+            hand_closed=state.hand_closed,
+            tolerance=state.tolerance if tolerance is None else tolerance,
+        )
+        if walk.failed is not None and not optional(walk.failed):
+            T = poses[walk.failed]
+            problem = {
+                "ik": f"{what}: IK fails at {T}: {walk.reason}",
+                "jump": f"{what}: the arm would jump between IK branches at {T}",
+                "collision": f"{what}: the path collides: {walk.contact}",
+            }[str(walk.problem)]
+            raise PhaseFailure("unreachable", problem)
+        return walk.q
 
     def goal_ik(
         self, T: SE3, q_seed: NDArray[np.float64], what: str, state: ArmState

@@ -155,7 +155,7 @@ def plan_pull(
             continue
         # The hand leaves the way it goes everywhere in the box: straight up, here from
         # where the drag ends, past the other arm.
-        _, why, _ = straight_up(
+        why, _ = straight_up(
             kinematics, arm, T_end, ik.q, sweep_top(kinematics, T_end), q_other=q_other, along=True
         )
         if why is None:

@@ -38,7 +38,8 @@ def press_and_drag(run: Run, motion: MotionPlanner, plan: PullPlan) -> None:
         return float(np.linalg.norm(run.force() - f_touch)) > c.press_force
 
     run.follow(press, guard=firm, settle=False)
-    q_press = press.q[-1] if run.q_commanded is None else run.q_commanded
+    q_press = run.q_commanded  # where the press stopped: the targets last sent
+    assert q_press is not None  # mean_force(q) sent targets
     run.hold(0.1, q_press)  # let the press force settle: the drag's reference
     # The drag keeps the commanded press height (the measured TCP stays higher, held up by the
     # object: that difference is what presses).
