@@ -13,6 +13,10 @@ Part 1b, ``--rolls``: the same trials with the hand also rolled about its closin
 side down (positive) or up (negative), as the feasibility labels roll it (``thumb_down_roll``),
 at the first tilt (-15°), TCP 2, 3 and 4 cm up, for the right hand and the mirrored left.
 
+Part 1c, ``--yaws``: the same trials with the hand turned about the vertical, as the labels
+turn a grasp whose forearm meets a wall (``DEFAULT_YAWS_DEG``): the closing direction crosses
+the object at that angle, at -15°, TCP 2, 3 and 4 cm up, the right hand.
+
 Part 2, ``--census N``: the settled scenes of seeds 0..N-1, built as ``run_episode`` builds
 them. Simulator ground truth, used here only to count: plates lying flat (their box's height
 under ``--flat`` thickness) that are thinner than the thinnest plate the hand held in part 1.
@@ -22,7 +26,7 @@ only push that could raise it, the wall's, acts no higher than the hand's pull o
 top: together they press that end down). Only luck (another object pushed under it) or a
 second hand lifts them.
 
-    python bench/bench_hand.py [--rolls] [--census 25]
+    python bench/bench_hand.py [--rolls] [--yaws] [--census 25]
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ import numpy as np
 
 import affordgrasp  # noqa: F401  (chooses headless OpenGL before MuJoCo is imported)
 from affordgrasp.execution import grasp_variants
+from affordgrasp.execution._variants import turn_about_z
 from affordgrasp.geometry import SE3
 from affordgrasp.sim import robot
 from affordgrasp.sim.objects import MATERIALS, ObjectSpec, Part, add_object
@@ -124,9 +129,11 @@ def holds(
     offset: float,
     side: str = "right",
     roll_deg: float = 0.0,
+    yaw_deg: float = 0.0,
 ) -> bool:
     """One trial (see the module doc): True when the object is still 10 cm up at the end.
-    ``roll_deg`` rolls the hand about its closing axis, thumb side down when positive."""
+    ``roll_deg`` rolls the hand about its closing axis, thumb side down when positive;
+    ``yaw_deg`` turns it about the vertical."""
     spec = robot.floating_hand_spec(side=side)
     add_object(spec, obj)
     model = spec.compile()
@@ -137,6 +144,8 @@ def holds(
     R = grasp_variants(top_down, (tilt_deg,))[0][0].rotation()
     if roll_deg:
         R = R @ _turn_about_x(_thumb_down_sign(side) * roll_deg)
+    if yaw_deg:
+        R = turn_about_z(yaw_deg) @ R
 
     def tcp(z: float) -> np.ndarray:
         return robot.floating_hand_ctrl(SE3.from_rotation_and_translation(R, [offset, 0.0, z]))
@@ -173,7 +182,7 @@ def _thumb_down_sign(side: str) -> float:
     """+1 or -1: the sign of the turn about the TCP's x that lowers this hand's thumb, from
     the robot's self-model (``thumb_down_roll``, the labels' own rule)."""
     from affordgrasp.execution import ArmKinematics
-    from affordgrasp.execution._feasibility import thumb_down_roll
+    from affordgrasp.execution._variants import thumb_down_roll
 
     if side not in _SIGNS:
         _SIGNS[side] = thumb_down_roll(ArmKinematics({}), side, 1.0)  # type: ignore[arg-type]
@@ -198,6 +207,28 @@ def roll_table(
                 for dx in OFFSETS
             )
             for roll in rolls_deg
+        }
+        print(".", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    return out
+
+
+YAWS_DEG = (0.0, 15.0, 30.0, 40.0, -30.0, -40.0)
+YAW_OBJECTS = ("pipe_3cm", "canal_2.3cm", "bracket_3.1cm_flat_to_fingers", "plate_15mm")
+
+
+def yaw_table(
+    objects: Sequence[ObjectSpec], yaws_deg: Sequence[float] = YAWS_DEG
+) -> dict[str, dict[float, int]]:
+    """object name -> yaw -> trials held of 9 (TCP 2, 3, 4 cm up x ``OFFSETS``), at -15°,
+    the right hand."""
+    out: dict[str, dict[float, int]] = {}
+    for obj in objects:
+        out[obj.name] = {
+            yaw: sum(
+                holds(obj, h, -15.0, dx, yaw_deg=yaw) for h in (0.02, 0.03, 0.04) for dx in OFFSETS
+            )
+            for yaw in yaws_deg
         }
         print(".", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
@@ -258,6 +289,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--census", type=int, default=0, metavar="N", help="also count seeds 0..N-1")
     ap.add_argument("--rolls", action="store_true", help="also the rolled hand's table")
     ap.add_argument(
+        "--yaws", action="store_true", help="also the table of turns about the vertical"
+    )
+    ap.add_argument(
         "--flat", type=float, default=None, help="census threshold, m (default: thinnest held)"
     )
     args = ap.parse_args(argv)
@@ -290,6 +324,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{'object':32s} {head}")
             for name, row in rolls.items():
                 print(f"{name:32s} " + " ".join(f"{row[r]:>5d}/9" for r in ROLLS_DEG))
+    if args.yaws:
+        chosen = [o for o in objects if o.name in YAW_OBJECTS] + [pipe(0.05)]
+        yaws = yaw_table(chosen)
+        head = " ".join(f"{y:>+6.0f}°" for y in YAWS_DEG)
+        print(f"right hand turned about the vertical, -15°, held of 9 (TCP 2-4 cm x {n} offsets)")
+        print(f"{'object':32s} {head}")
+        for name, row in yaws.items():
+            print(f"{name:32s} " + " ".join(f"{row[y]:>5d}/9" for y in YAWS_DEG))
     if args.census:
         flat = args.flat if args.flat is not None else (thin if thin is not None else 0.016)
         total, rows = census(args.census, flat)

@@ -31,6 +31,7 @@ import numpy as np
 import affordgrasp  # noqa: F401  (chooses headless OpenGL before MuJoCo is imported)
 from affordgrasp.execution import ArmKinematics
 from affordgrasp.execution._feasibility import plan_grasp
+from affordgrasp.execution._variants import DEFAULT_YAWS_DEG
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.sim.cell import DEFAULT_SOURCE_BOX, DEFAULT_TARGET_BOX
 
@@ -66,7 +67,7 @@ class Grid:
 @dataclass
 class ReachMap:
     grid: Grid
-    cells: dict[tuple[int, int, int], str | None]  # (i, j, yaw) -> "r-15" (arm, tilt) or None
+    cells: dict[tuple[int, int, int], str | None]  # (i, j, yaw) -> "r-15*" (arm, tilt, turned)
     reasons: Counter[str]
     seconds: float
 
@@ -89,8 +90,9 @@ def _short(reason: str | None) -> str:
     return text.replace("right_", "").replace("left_", "")
 
 
-def reach_map(box: BoxSpec, grid: Grid, height: float) -> ReachMap:
-    """Label every grid point and closing direction with ``plan_grasp`` for both arms."""
+def reach_map(box: BoxSpec, grid: Grid, height: float, *, turns: bool = True) -> ReachMap:
+    """Label every grid point and closing direction with ``plan_grasp`` for both arms;
+    without ``turns``, no variant turned about the vertical (the labels before session 11)."""
     t0 = time.perf_counter()
     kin = ArmKinematics({"source": box, "target": DEFAULT_TARGET_BOX})
     cells: dict[tuple[int, int, int], str | None] = {}
@@ -105,9 +107,12 @@ def reach_map(box: BoxSpec, grid: Grid, height: float) -> ReachMap:
         cells[(i, j, yaw)] = None
         why = None
         for arm in ("right", "left"):
-            plan = plan_grasp(kin, T, arm, q_current=kin.home(arm))
+            plan = plan_grasp(
+                kin, T, arm, q_current=kin.home(arm), yaws_deg=DEFAULT_YAWS_DEG if turns else ()
+            )
             if plan.feasible:
-                cells[(i, j, yaw)] = f"{arm[0]}{plan.tilt_deg:+3.0f}"
+                turned = "*" if plan.yaw_deg else ""
+                cells[(i, j, yaw)] = f"{arm[0]}{plan.tilt_deg:+3.0f}{turned}"
                 break
             why = plan.reason
         if cells[(i, j, yaw)] is None:
@@ -122,10 +127,10 @@ def _print_map(m: ReachMap) -> None:
           f"({pts / npts:.0%}); {ok}/{n} grasps ({ok / n:.0%}); {m.seconds:.0f} s")  # fmt: skip
     for yaw in YAWS:
         print(f"    closing along the box's {'x' if yaw == 0 else 'y'} (far side at the top; "
-              "r/l = arm, then the tilt in °; . = no arm)")  # fmt: skip
+              "r/l = arm, the tilt in °, * turned about the vertical; . = no arm)")  # fmt: skip
         for i in reversed(range(len(m.grid.xs))):
             row = (m.cells[(i, j, yaw)] or "  . " for j in range(len(m.grid.ys)))
-            print("      " + " ".join(f"{c:>5}" for c in row))
+            print("      " + " ".join(f"{c:>6}" for c in row))
     if m.reasons:
         top = ", ".join(f"{r} {c}" for r, c in m.reasons.most_common(4))
         print(f"    refusals, most common first: {top}")
@@ -144,6 +149,11 @@ def main(argv: list[str] | None = None) -> int:
     label = f"target grid, {args.wall * 100:.0f} cm from each wall, {args.nx} x {args.ny}"
     target = reach_map(box, Grid.to_walls(label, box, args.wall, args.nx, args.ny), args.height)
     _print_map(target)
+    unturned = Grid.to_walls(
+        f"{label}, no turns about the vertical", box, args.wall, args.nx, args.ny
+    )
+    square = reach_map(box, unturned, args.height, turns=False)
+    _print_map(square)
     _print_map(
         reach_map(box, Grid.inner("inner grid, about 8 cm short of the walls", box), args.height)
     )
@@ -153,8 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     _print_map(dev)
     pts, npts = target.points()
     verdict = "PASS" if pts / npts >= TARGET_POINTS else "FAIL"
+    before, _ = square.points()
     print(f"\ntarget: {verdict}  points feasible on the target grid >= {TARGET_POINTS:.0%}: "
-          f"{pts / npts:.0%} ({pts}/{npts})")  # fmt: skip
+          f"{pts / npts:.0%} ({pts}/{npts}); without turns about the vertical "
+          f"{before / npts:.0%} ({before}/{npts})")  # fmt: skip
     return 0
 
 

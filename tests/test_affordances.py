@@ -548,7 +548,7 @@ def test_feasibility_labels_keep_the_json_format_and_read_it_back():
     d = taken.to_dict()
     assert list(d) == [
         "reachable", "collision_free", "arm", "arms", "reason",
-        "flipped", "tilt_deg", "roll_deg", "tcp_wxyz_xyz", "q_grasp", "q_prepose",
+        "flipped", "tilt_deg", "roll_deg", "yaw_deg", "tcp_wxyz_xyz", "q_grasp", "q_prepose",
     ]  # fmt: skip
     assert d["arms"] == ["right"] and d["q_grasp"] == [0.123457] * 8
     assert taken.feasible and taken.T_robot_tcp is not None

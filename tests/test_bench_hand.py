@@ -45,3 +45,13 @@ def test_a_hand_rolled_thumb_side_down_holds_a_pipe_and_rolled_up_drops_it() -> 
     for side in ("right", "left"):
         assert bench.holds(pipe, 0.03, -15.0, 0.0, side=side, roll_deg=45.0), side
         assert not bench.holds(pipe, 0.03, -15.0, 0.0, side=side, roll_deg=-50.0), side
+
+
+def test_a_hand_turned_40_degrees_about_the_vertical_holds_a_pipe_and_a_canal() -> None:
+    """Turned 40° about the vertical, as the labels turn a grasp whose forearm meets a wall, the
+    hand lifts a 3 cm pipe and a cable canal lying on the floor (the fingers turn them square);
+    turned 90°, closing along the pipe's length, it does not."""
+    pipe, canal = bench.pipe(0.03), bench.canal(0.023)
+    for obj in (pipe, canal):
+        assert bench.holds(obj, 0.03, -15.0, 0.0, yaw_deg=40.0), obj.name
+    assert not bench.holds(pipe, 0.03, -15.0, 0.0, yaw_deg=90.0)

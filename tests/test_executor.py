@@ -677,6 +677,53 @@ def test_a_grasp_beside_the_near_wall_is_taken_rolled_and_lifts_the_pipe(world: 
     assert in_target and not in_source
 
 
+def test_a_grasp_whose_forearm_meets_the_near_wall_is_taken_turned_and_lifts_the_pipe(
+    world: World,
+) -> None:
+    """A pipe lying across the robot's view 14 cm from the wall nearest the robot, right of the
+    box's middle, grasped across it, so the closing direction points at that wall: the
+    forearm, which lies along it, would go through the wall for either arm at every tilt and
+    roll. Turned about the vertical the hand crosses the pipe at an angle, and the executor
+    places the pipe with that grasp (the camera sees the pipe, as in an episode): the closing
+    fingers turn it square to them."""
+    from affordgrasp.execution._feasibility import plan_grasp
+
+    world.restore()
+    cell, robot = world.cell, world.robot
+    back_x = cell.source_box.center[0] - cell.source_box.size[0] / 2
+    _lay_pipe(cell, (back_x + 0.14, -0.10), along="y")
+    state = cell.object_states()[0]
+    frames = [robot.capture() for _ in range(5)]
+    pipeline = Pipeline(SceneSpec(frames[0].T_robot_camera, cell.source_box, frames[0].intrinsics))
+    for frame in frames:
+        seg = pipeline.process(frame.cloud_camera).segmentation
+    assert seg is not None
+    seen = SeenObstacles(seg.cloud.points, seg.labels)
+    pipe_segment = int(seg.labels[np.argmin(np.linalg.norm(seg.cloud.points - state.com, axis=1))])
+    T = grasp_frame(
+        np.array([state.com[0], state.com[1], state.aabb_max[2] - 0.01]),
+        np.array([0.0, 0.0, -1.0]),
+        np.array([1.0, 0.0, 0.0]),
+    )
+    grasp = GraspAffordance(T, width=2 * PIPE_RADIUS + 0.01, segment=pipe_segment)
+    q_now = {arm: robot.arm_joint_positions(arm) for arm in robot.arms}
+    for arm in robot.arms:
+        square = plan_grasp(world.kinematics, T, arm, q_current=q_now[arm], yaws_deg=())
+        assert not square.feasible and "wall_back" in (square.reason or ""), square.reason
+    (labelled,) = label_affordances(
+        [grasp], world.kinematics, q_current=q_now, target_box=cell.target_box, obstacles=seen
+    )
+    labels = labelled.labels
+    assert labels is not None and labels.feasible and labels.arm is not None, labels
+    assert abs(labels.yaw_deg) >= 30.0
+    report = world.executor.execute(
+        labelled, labels.arm, target_box=cell.target_box, obstacles=seen
+    )
+    assert report.placed, report.detail
+    _, in_source, in_target = world.pipe_state()
+    assert in_target and not in_source
+
+
 def test_the_joint_transport_turns_the_hand_when_no_via_pose_keeps_the_release_orientation() -> (
     None
 ):

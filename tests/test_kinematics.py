@@ -20,8 +20,9 @@ from affordgrasp.execution import (
     grasp_variants,
     label_affordances,
 )
-from affordgrasp.execution._feasibility import LEVEL_BELOW, level_tilt_deg, tcp_pose_from_labels
+from affordgrasp.execution._feasibility import tcp_pose_from_labels
 from affordgrasp.execution._kinematics import R_FLIP_Z, rotation_angle
+from affordgrasp.execution._variants import DEFAULT_YAWS_DEG, LEVEL_BELOW, level_tilt_deg
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.selection import is_executable
 from affordgrasp.sim.cell import DEFAULT_SOURCE_BOX, DEFAULT_TARGET_BOX
@@ -270,7 +271,8 @@ def test_labelling_30_affordances_labels_every_one(kin: ArmKinematics) -> None:
         assert a.labels is not None
         assert (a.labels.arm is None) == (not a.labels.reachable)
         d = a.labels.to_dict()
-        chosen = ["flipped", "tilt_deg", "roll_deg", "tcp_wxyz_xyz", "q_grasp", "q_prepose"]
+        chosen = ["flipped", "tilt_deg", "roll_deg", "yaw_deg", "tcp_wxyz_xyz", "q_grasp"]
+        chosen += ["q_prepose"]
         assert list(d) == ["reachable", "collision_free", "arm", "arms", "reason"] + (
             chosen if a.labels.arm is not None else []
         )
@@ -325,17 +327,24 @@ def test_joint_path_goes_around_the_box_walls_when_the_straight_one_collides(
 def test_seen_points_in_the_way_of_the_hand_make_a_grasp_not_collision_free(
     kin: ArmKinematics,
 ) -> None:
-    """Blocks of seen points where the wrist passes on the way down (on both sides, so that
-    turning the hand does not help) make the grasp infeasible; the same points far away, or
-    the grasped object's own top, do not."""
+    """Blocks of seen points where the wrist passes on the way down (on both sides, and where
+    the hand turned about the vertical would put it, so that turning the hand does not help)
+    make the grasp infeasible; the same points far away, or the grasped object's own top, do
+    not."""
     a = _affordance((0.62, 0.05, 0.9), (0.0, 1.0, 0.0)).with_(segment=3)
     q = {arm: kin.home(arm) for arm in ("right", "left")}
     rng = np.random.default_rng(0)
     block = rng.uniform(-0.02, 0.02, size=(300, 3))
     own_top = np.array([0.62, 0.05, 0.91]) + block * [1.0, 1.0, 0.25]
-    # Tall neighbours where the wrist passes, whichever way the hand is turned or tilted.
+    # Tall neighbours where the wrist passes, whichever way the hand is turned or tilted: 17.5
+    # cm from the grasp along its closing direction, also turned by the labels' yaws.
+    wrist = [
+        0.175 * np.array([np.sin(np.radians(yaw)), side * np.cos(np.radians(yaw)), 0.0])
+        for yaw in (0.0, *DEFAULT_YAWS_DEG)
+        for side in (-1.0, 1.0)
+    ]
     in_the_way = np.vstack(
-        [np.array([0.62, y, 1.0]) + block * [1.0, 1.0, 4.0] for y in (-0.125, 0.225)]
+        [np.array([0.62, 0.05, 1.0]) + w + block * [1.0, 1.0, 4.0] for w in wrist]
     )
     far = np.array([0.5, 0.22, 0.85]) + block
     labels_own = np.full(len(own_top), 3)
@@ -349,7 +358,9 @@ def test_seen_points_in_the_way_of_the_hand_make_a_grasp_not_collision_free(
 
     free = label(np.vstack([own_top, far]), np.concatenate([labels_own, np.full(300, 5)]))
     assert free.collision_free
-    blocked = label(np.vstack([own_top, in_the_way]), np.concatenate([labels_own, np.full(600, 5)]))
+    blocked = label(
+        np.vstack([own_top, in_the_way]), np.concatenate([labels_own, np.full(len(in_the_way), 5)])
+    )
     assert not blocked.collision_free and "seen points" in str(blocked.reason)
 
 
@@ -447,10 +458,11 @@ def test_a_grasp_labelled_feasible_is_one_its_arm_can_lift_straight_out(
     labels follow the lift as the executor does, so that arm is not labelled able to take it;
     the left arm is, and its lift clears the rim."""
     from affordgrasp.execution import ExecutorConfig
-    from affordgrasp.execution._feasibility import plan_grasp, turn_about_y
+    from affordgrasp.execution._feasibility import plan_grasp
     from affordgrasp.execution._held import HeldObject
     from affordgrasp.execution._motion import ArmState, MotionPlanner, placing_demonstration
     from affordgrasp.execution._report import PhaseFailure
+    from affordgrasp.execution._variants import turn_about_y
     from affordgrasp.execution._vmp import VMP
 
     planner = MotionPlanner(kin, ExecutorConfig(), VMP().fit(placing_demonstration()))
@@ -459,7 +471,8 @@ def test_a_grasp_labelled_feasible_is_one_its_arm_can_lift_straight_out(
     q_right = np.array([1.1891, 0.9709, 0.6779, 0.7691, 1.2310, -3.0502, -0.1521, -1.5199])
     for arm, q_current in (("right", q_right), ("left", kin.home("left"))):
         other = "left" if arm == "right" else "right"
-        plan = plan_grasp(kin, T, arm, q_current=q_current, q_other=kin.park(other))
+        # Square to the canal (turned about the vertical, the right arm lifts it straight out).
+        plan = plan_grasp(kin, T, arm, q_current=q_current, q_other=kin.park(other), yaws_deg=())
         assert plan.feasible == (arm == "left"), plan.reason
         if plan.feasible:
             state = ArmState(
@@ -518,3 +531,38 @@ def test_a_retreat_blocked_by_the_other_hand_rises_as_far_as_it_is_free(
         else:
             assert why is not None and "left_" in why, why
             assert T.translation[2] + 0.08 < top < block.translation[2] - 0.03
+
+
+def test_a_grasp_is_turned_about_the_vertical_only_while_the_object_fits_the_open_hand(
+    kin: ArmKinematics,
+) -> None:
+    """A low grasp across a canal in the middle of the box, closing towards the wall nearest
+    the robot: square, every tilt puts the forearm through that wall or the fingers through
+    the floor; turned 30° or 40° about the vertical it is feasible, its centre kept and its
+    approach still down. An object as wide as the open hand is not turned (``yaw_fits``)."""
+    from affordgrasp.execution._feasibility import plan_grasp
+    from affordgrasp.execution._variants import yaw_fits
+
+    floor = DEFAULT_SOURCE_BOX.floor_z
+    T = grasp_frame(
+        np.array([0.643, 0.0, floor + 0.013]), np.array([0, 0, -1.0]), np.array([1.0, 0, 0])
+    )
+    for arm, other in (("right", "left"), ("left", "right")):
+        square = plan_grasp(
+            kin, T, arm, q_current=kin.home(arm), q_other=kin.park(other), yaws_deg=()
+        )
+        assert not square.feasible, arm
+    turned = plan_grasp(
+        kin, T, "right", q_current=kin.home("right"), q_other=kin.park("left"), width=0.06
+    )
+    assert turned.feasible and abs(turned.yaw_deg) in (30.0, 40.0), turned.reason
+    np.testing.assert_allclose(turned.T_robot_tcp_grasp.translation, T.translation, atol=1e-9)
+    closing = turned.T_robot_tcp_grasp.rotation()[:, 0]
+    assert np.degrees(
+        np.arccos(abs(closing[0]) / np.hypot(closing[0], closing[1]))
+    ) == pytest.approx(abs(turned.yaw_deg), abs=1e-6)
+    wide = plan_grasp(
+        kin, T, "right", q_current=kin.home("right"), q_other=kin.park("left"), width=0.11
+    )
+    assert not wide.feasible and wide.yaw_deg == 0.0
+    assert yaw_fits(0.07, 40.0) and not yaw_fits(0.11, 30.0) and yaw_fits(None, 40.0)

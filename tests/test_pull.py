@@ -8,10 +8,10 @@ import pytest
 from affordgrasp.affordances import PullAffordance, PullConfig, pull_affordances
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
-from affordgrasp.io import PointCloud
-from affordgrasp.perception import Segmentation
+from affordgrasp.testing import segmentation_of
 
 BOX = BoxSpec(center=(0.66, 0.0, 0.91), size=(0.56, 0.76, 0.22))
+CAMERA = (0.2, 0.0, 1.7)  # the head camera, robot frame, m
 
 
 def _top(lo: tuple[float, float], hi: tuple[float, float], z: float, n: int = 400) -> np.ndarray:
@@ -19,15 +19,6 @@ def _top(lo: tuple[float, float], hi: tuple[float, float], z: float, n: int = 40
     rng = np.random.default_rng(int(1000 * (lo[0] + lo[1] + z)) % 2**32)
     xy = rng.uniform(lo, hi, (n, 2))
     return np.column_stack([xy, np.full(n, z)])
-
-
-def _segmentation(*objects: np.ndarray) -> Segmentation:
-    points = np.concatenate(objects).astype(np.float32)
-    labels = np.concatenate([np.full(len(o), k) for k, o in enumerate(objects)]).astype(np.int32)
-    return Segmentation(
-        PointCloud(points, frame="robot"), labels, np.tile(np.float32([0, 0, 1]), (len(points), 1)),
-        np.zeros(len(points), np.float32), np.array([0.2, 0.0, 1.7]),
-    )  # fmt: skip
 
 
 def test_an_object_against_the_right_wall_is_pulled_away_from_it() -> None:
@@ -38,7 +29,7 @@ def test_an_object_against_the_right_wall_is_pulled_away_from_it() -> None:
     wall = BOX.center[1] - BOX.size[1] / 2
     canal = _top((0.60, wall + 0.01), (0.85, wall + 0.11), 0.85)
     middle = _top((0.63, -0.05), (0.69, 0.05), 0.86)  # 25 cm or more from every wall
-    tips, palm = pull_affordances(_segmentation(canal, middle), BOX)
+    tips, palm = pull_affordances(segmentation_of(canal, middle, camera_position=CAMERA), BOX)
     target = PullConfig().target_wall_distance
     assert (tips.tool, palm.tool) == ("fingertips", "palm")
     for pull in (palm, tips):
@@ -65,7 +56,7 @@ def test_the_fingertips_press_on_the_crest_of_a_pipe_against_the_wall() -> None:
     a = rng.uniform(0, np.pi, 600)
     y = rng.uniform(-0.1, 0.1, 600)
     pipe = np.column_stack([wall - r - r * np.cos(a), y, floor + r + r * np.sin(a)])
-    pulls = pull_affordances(_segmentation(pipe), BOX)
+    pulls = pull_affordances(segmentation_of(pipe, camera_position=CAMERA), BOX)
     assert [p.tool for p in pulls] == ["fingertips"]  # the palm does not fit beside it
     (tips,) = pulls
     np.testing.assert_allclose(tips.direction, [-1.0, 0.0, 0.0], atol=1e-12)
@@ -85,7 +76,7 @@ def test_a_yawed_box_pulls_along_its_own_wall_normal() -> None:
     R = box.R_robot_box()
     local = _top((-0.1, -0.37), (0.1, -0.27), 0.0) + np.array([0.0, 0.0, -0.06])
     obj = local @ R.T + np.asarray(box.center)
-    pulls = pull_affordances(_segmentation(obj), box)
+    pulls = pull_affordances(segmentation_of(obj, camera_position=CAMERA), box)
     assert [p.tool for p in pulls] == ["fingertips", "palm"]
     for pull in pulls:
         np.testing.assert_allclose(pull.direction, R @ [0.0, 1.0, 0.0], atol=1e-12)
@@ -96,7 +87,9 @@ def test_an_object_too_narrow_for_the_palm_beside_the_wall_gets_only_the_fingert
     press on, so only the fingertips pull it."""
     wall = BOX.center[1] - BOX.size[1] / 2
     strip = _top((0.60, wall + 0.005), (0.85, wall + 0.035), 0.84)
-    assert [p.tool for p in pull_affordances(_segmentation(strip), BOX)] == ["fingertips"]
+    assert [
+        p.tool for p in pull_affordances(segmentation_of(strip, camera_position=CAMERA), BOX)
+    ] == ["fingertips"]
 
 
 def test_bad_pull_settings_are_refused() -> None:

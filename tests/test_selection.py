@@ -19,6 +19,7 @@ from affordgrasp.selection import (
     is_executable,
     policy_names,
 )
+from affordgrasp.testing import segmentation_of
 
 BOX = BoxSpec(center=(0.62, 0.0, 0.91), size=(0.4, 0.56, 0.22))
 
@@ -327,6 +328,26 @@ def test_clearance_takes_a_long_object_near_its_middle() -> None:
     )
 
 
+def test_clearance_weighs_an_end_more_in_a_grasp_low_over_the_floor() -> None:
+    """Held low (the hand closing above the grasp, the fingertips on the object), a bar's end
+    costs ``low_off_centre_cost`` rather than ``off_centre_cost``: the end grasp low on the
+    bar costs more than a centred grasp would with a recent failure beside it (3), while the
+    same end grasp higher up does not."""
+    policy = ClearanceAware()
+    seg = _bar(labels_split=False)
+    context = SelectionContext(BOX, FailureMemory(), seg)
+    for z, cost in (
+        (BOX.floor_z + 0.03, policy.low_off_centre_cost),
+        (BOX.floor_z + 0.045, policy.off_centre_cost),
+    ):
+        middle, end = grasp(0.65, 0.0, z), grasp(0.65, 0.12, z)
+        extra = policy.cost(end, context, None) - policy.cost(middle, context, None)
+        assert extra == pytest.approx(cost * policy.off_centre(end, seg), abs=0.01)
+        assert (extra > 3.0) == (cost == policy.low_off_centre_cost)
+    with pytest.raises(InputError, match="low_off_centre_cost must be >= 0"):
+        ClearanceAware(low_off_centre_cost=float("nan"))
+
+
 def test_clearance_gives_up_an_object_that_resisted_three_grasps() -> None:
     """After three failed grasps at different spots of one plate, its remaining grasps are
     skipped with that reason and a fresh object is taken; after two they are not skipped."""
@@ -347,3 +368,37 @@ def test_clearance_gives_up_an_object_that_resisted_three_grasps() -> None:
         ClearanceAware(max_object_failures=0)
     with pytest.raises(InputError, match="off_centre_cost must be >= 0, got -1"):
         ClearanceAware(off_centre_cost=-1.0)
+
+
+def test_an_object_pushed_along_by_its_failed_grasps_is_still_the_one_that_resisted() -> None:
+    """A bracket 12 cm long that each missed grasp pushes 4 cm further along y, with a pipe
+    lying 1.5 cm beside it: followed from look to look, the bracket counts its three failures
+    and is given up, though each failed spot is left behind it; the pipe beside it inherits
+    none of them. Without following (no labels recorded), the bracket would be tried again."""
+    rng = np.random.default_rng(3)
+    bracket = rng.uniform([0.60, -0.06, 0.82], [0.63, 0.06, 0.825], (400, 3))
+    pipe = rng.uniform([0.645, -0.20, 0.82], [0.67, 0.20, 0.83], (500, 3))
+    followed, unfollowed = FailureMemory(), FailureMemory()
+    policy = ClearanceAware()
+    for k in range(3):
+        shift = np.array([0.0, 0.04 * k, 0.0])
+        seg = segmentation_of(bracket + shift, pipe)
+        followed.follow(seg.cloud.points, seg.labels)
+        spot = grasp(0.615, 0.04 * k, 0.85).T_robot_grasp
+        followed.record(
+            spot, "missed", seen_points=seg.cloud.points, labels=seg.labels, segments=(0,)
+        )
+        unfollowed.record(spot, "missed", seen_points=seg.cloud.points)
+    seg = segmentation_of(bracket + np.array([0.0, 0.12, 0.0]), pipe)
+    followed.follow(seg.cloud.points, seg.labels)
+    assert [f.object_segments for f in followed.failures] == [frozenset({0})] * 3
+    on_bracket, on_pipe = grasp(0.615, 0.15, 0.85, segment=0), grasp(0.657, -0.1, 0.85, segment=1)
+    skipped = policy.skipped([on_bracket, on_pipe], SelectionContext(BOX, followed, seg))
+    assert skipped == [(on_bracket, "the object resisted 3 grasps")]
+    assert policy.skipped([on_bracket, on_pipe], SelectionContext(BOX, unfollowed, seg)) == []
+    # Taken away, the object is seen no more, and its failures count against nothing.
+    seg = segmentation_of(pipe)
+    followed.follow(seg.cloud.points, seg.labels)
+    assert all(f.object_segments == frozenset() for f in followed.failures)
+    with pytest.raises(InputError, match="one entry per point"):
+        followed.follow(seg.cloud.points, seg.labels[:-1])

@@ -42,13 +42,16 @@ class FeasibilityLabels:
         flipped: The chosen arm's TCP is turned 180° about the approach axis.
         tilt_deg: ... turned about the TCP's y axis (palm width), degrees.
         roll_deg: ... rolled about the TCP's x axis (closing), thumb side down, degrees.
+        yaw_deg: ... turned about the robot's vertical through the grasp centre, degrees; 0
+            without an arm.
         tcp_wxyz_xyz: The chosen arm's TCP pose at the grasp, robot frame, 7 floats
             (quaternion ``wxyz``, then m); :attr:`T_robot_tcp` is the same as an ``SE3``.
         q_grasp: The chosen arm's (8,) joint positions at the grasp, rad.
         q_prepose: The chosen arm's (8,) joint positions at the pre-pose, rad.
 
-    The last six describe the chosen arm: all given with ``arm``, all None without. The pose
-    and the joint positions are rounded to 6 decimals (1 µm, 1 µrad) here, as JSON holds them.
+    ``flipped`` to ``q_prepose`` describe the chosen arm: all given with ``arm``, all None
+    without. The pose and the joint positions are rounded to 6 decimals (1 µm, 1 µrad) here, as
+    JSON holds them.
     """
 
     reachable: bool
@@ -62,6 +65,7 @@ class FeasibilityLabels:
     tcp_wxyz_xyz: tuple[float, ...] | None = None
     q_grasp: tuple[float, ...] | None = None
     q_prepose: tuple[float, ...] | None = None
+    yaw_deg: float = 0.0
 
     def __post_init__(self) -> None:
         arm, arms, free = self.arm, tuple(self.arms), bool(self.collision_free)
@@ -107,6 +111,12 @@ class FeasibilityLabels:
         set_(self, "flipped", None if self.flipped is None else bool(self.flipped))
         set_(self, "tilt_deg", None if self.tilt_deg is None else float(self.tilt_deg))
         set_(self, "roll_deg", None if self.roll_deg is None else float(self.roll_deg))
+        yaw = float(self.yaw_deg)
+        if not math.isfinite(yaw) or (arm is None and yaw != 0.0):
+            raise InputError(
+                f"FeasibilityLabels.yaw_deg must be finite, and 0 without an arm, got {yaw!r}"
+            )
+        set_(self, "yaw_deg", yaw)
         set_(self, "tcp_wxyz_xyz", tcp)
         set_(self, "q_grasp", _rounded(self.q_grasp, ARM_JOINTS, "q_grasp"))
         set_(self, "q_prepose", _rounded(self.q_prepose, ARM_JOINTS, "q_prepose"))
@@ -135,6 +145,7 @@ class FeasibilityLabels:
             d["flipped"] = self.flipped
             d["tilt_deg"] = self.tilt_deg
             d["roll_deg"] = self.roll_deg
+            d["yaw_deg"] = self.yaw_deg
             d["tcp_wxyz_xyz"] = list(self.tcp_wxyz_xyz or ())
             d["q_grasp"] = list(self.q_grasp or ())
             d["q_prepose"] = list(self.q_prepose or ())
@@ -158,4 +169,5 @@ class FeasibilityLabels:
             tcp_wxyz_xyz=d.get("tcp_wxyz_xyz"),
             q_grasp=d.get("q_grasp"),
             q_prepose=d.get("q_prepose"),
+            yaw_deg=d.get("yaw_deg", 0.0),
         )

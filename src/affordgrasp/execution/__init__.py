@@ -13,9 +13,7 @@ if TYPE_CHECKING:
     from affordgrasp.execution._config import ExecutorConfig, Phase
     from affordgrasp.execution._executor import GraspExecutor
     from affordgrasp.execution._feasibility import (
-        DEFAULT_TILTS_DEG,
         GraspPlan,
-        grasp_variants,
         label_affordances,
         plan_grasp,
         prepose_of,
@@ -32,6 +30,7 @@ if TYPE_CHECKING:
         ExecutionReport,
     )
     from affordgrasp.execution._seen import SeenObstacles
+    from affordgrasp.execution._variants import DEFAULT_TILTS_DEG, grasp_variants
 
 __all__ = [
     "DEFAULT_TILTS_DEG",
@@ -71,13 +70,13 @@ _LAZY = {
     "Contact": "_kinematics",
     "IKResult": "_kinematics",
     "KinematicsConfig": "_kinematics",
-    "DEFAULT_TILTS_DEG": "_feasibility",
+    "DEFAULT_TILTS_DEG": "_variants",
     "GraspPlan": "_feasibility",
     "PullPlan": "_pull_plan",
     "SeenObstacles": "_seen",
     "can_place": "_placing",
     "find_place_pose": "_placing",
-    "grasp_variants": "_feasibility",
+    "grasp_variants": "_variants",
     "label_affordances": "_feasibility",
     "plan_grasp": "_feasibility",
     "plan_pull": "_pull_plan",

@@ -59,7 +59,9 @@ class ExecutorConfig:
             0.1 s.
         lift_height: How far the grasped object is lifted straight up.
         lift_speed: Peak TCP speed of the lift.
-        empty_closure: A closed hand at or above this closure holds nothing.
+        empty_closure: A closed hand at or above this closure holds nothing. Closed on
+            nothing, the least closed finger group reads 0.989-0.995; pinching a thin edge
+            between the fingertips and the thumb it reads 0.970-0.974 (docs/results.md).
         via_clearance: Height of the transport's via-point above the higher end point.
         press_depth: On a pull, how far at most the TCP goes on down after the palm met the
             object, m: the servos' stiffness turns it into the normal force that drags by
@@ -112,7 +114,7 @@ class ExecutorConfig:
     close_still: float = 0.003
     lift_height: float = 0.22
     lift_speed: float = 0.2
-    empty_closure: float = 0.97
+    empty_closure: float = 0.985
     via_clearance: float = 0.05
     max_hang: float = 0.35
     look_after_lift: bool = True

@@ -5,14 +5,11 @@ for its pre-pose (the grasp lifted by a fixed offset along the robot's z axis, s
 orientation); it is *collision-free* when at both solutions the arm touches neither the robot's
 body, the other arm, nor the known boxes and tables (``ArmKinematics.collisions``).
 
-The hand's TCP may take a grasp in more than one way: closing has no sign, so the grasp turned
-180° about its approach axis is the same grasp; and a power grasp wraps around the palm's width
-axis (the TCP's y, a held cylinder's axis), so small turns about it keep the grasp. Both are
-tried (in the order of ``DEFAULT_TILTS_DEG``, -15° first), because ARMAR-6's hand and last
-wrist link lie flat, ~40 cm long, at the height of a top-down grasp: deep in a box many poses
-only fit turned or tilted, and a slightly turned hand holds low objects better. For a grasp
-less than ``LEVEL_BELOW`` over a box's floor the tilts are measured from level, not from the
-extracted approach (``grasp_variants(level=True)``).
+The hand's TCP may take a grasp in more than one way (``_variants``: flipped, tilted about the
+palm's width axis, rolled about the closing axis, turned about the vertical), because
+ARMAR-6's hand and last wrist link lie flat, ~40 cm long, at the height of a top-down grasp:
+deep in a box many poses only fit turned or tilted, and a slightly turned hand holds low
+objects better. The variants are tried in ``hand_variants``' order.
 
 Objects are not in the self-model, but the head camera sees them: with ``SeenObstacles`` (the
 segmented cloud of the box) a grasp is also not collision-free when the hand, moving down from
@@ -29,24 +26,18 @@ from numpy.typing import ArrayLike, NDArray
 
 from affordgrasp.affordances import FeasibilityLabels, GraspAffordance
 from affordgrasp.errors import InputError
-from affordgrasp.execution._kinematics import ARMS, R_FLIP_Z, ArmKinematics
+from affordgrasp.execution._kinematics import ARMS, ArmKinematics
 from affordgrasp.execution._placing import SAFE_HEIGHT, can_place
 from affordgrasp.execution._seen import SeenObstacles
+from affordgrasp.execution._variants import (
+    DEFAULT_ROLLS_DEG,
+    DEFAULT_TILTS_DEG,
+    DEFAULT_YAWS_DEG,
+    hand_variants,
+    low_over_floor,
+)
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.robot import Arm
-
-# Turns about the TCP's y axis tried in this order, degrees. -15° first: a hand turned so, its
-# fingertips and thumb tip meet low, and low objects are held where the hand as extracted (0°)
-# pushes them away; negative turns also lift ARMAR-6's forearm off the box floor. The floating
-# hand's trials and the campaigns behind the order are in docs/results.md.
-DEFAULT_TILTS_DEG: tuple[float, ...] = (-15.0, 0.0, -30.0, 15.0, 30.0)
-
-# Rolls about the TCP's x axis (the closing direction) tried, degrees, after every tilt of the
-# unrolled hand has failed, each at the first tilt: the palm leans, its thumb side down, so the
-# wrist rises away from a wall the hand closes along. A positive roll lowers the thumb on
-# either hand (``thumb_down_roll``); the other sense, thumb side up, holds little
-# (docs/results.md).
-DEFAULT_ROLLS_DEG: tuple[float, ...] = (45.0, 50.0, 40.0)
 
 # Choosing between two feasible arms: the one on the object's side unless the other's joints
 # move this much less, rad.
@@ -72,6 +63,7 @@ class GraspPlan:
         collision_free: Neither solution collides.
         reason: Why it is not feasible, else None.
         roll_deg: Rolled about the TCP's x axis (closing), thumb side down, degrees.
+        yaw_deg: Turned about the robot's vertical through the grasp centre, degrees.
     """
 
     arm: Arm
@@ -85,6 +77,7 @@ class GraspPlan:
     collision_free: bool
     reason: str | None
     roll_deg: float = 0.0
+    yaw_deg: float = 0.0
 
     @property
     def feasible(self) -> bool:
@@ -96,80 +89,6 @@ def prepose_of(T_robot_tcp: SE3, offset: float) -> SE3:
     return SE3.from_rotation_and_translation(
         T_robot_tcp.rotation(), T_robot_tcp.translation + np.array([0.0, 0.0, offset])
     )
-
-
-def turn_about_y(deg: float) -> NDArray[np.float64]:
-    """Rotation by ``deg`` degrees about y: post-multiplied, a turn about the TCP's y (the
-    palm's width axis)."""
-    a = np.deg2rad(deg)
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def level_tilt_deg(R_robot_tcp: NDArray[np.float64]) -> float | None:
-    """How far the TCP is turned about its y axis from level, degrees: the angle of its
-    closing axis (x) below the horizontal, in the sense of ``grasp_variants``' tilts (a
-    top-down TCP tilted by ``t`` has ``t``). None when the y axis is too steep for it to mean
-    anything (more than 60° from horizontal)."""
-    x_z, z_z = float(R_robot_tcp[2, 0]), float(R_robot_tcp[2, 2])
-    if np.hypot(x_z, z_z) < 0.5:
-        return None
-    return float(np.degrees(np.arctan2(x_z, -z_z)))
-
-
-def _turn_about_x(deg: float) -> NDArray[np.float64]:
-    a = np.deg2rad(deg)
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def thumb_down_roll(kinematics: ArmKinematics, arm: Arm, roll_deg: float) -> float:
-    """The turn about the TCP's x axis, degrees, that lowers ``arm``'s thumb side by
-    ``roll_deg``: the thumb sits on one side of the palm's width axis (y), mirrored on the
-    left hand, so the same lean has opposite signs on the two hands."""
-    thumb = [g for g in kinematics.rigid_hand_geoms(arm) if "thumb" in g.name]
-    y = float(np.mean([g.T_tcp_geom.translation[1] for g in thumb])) if thumb else 0.0
-    # A point at (y, z) of the TCP frame turned by a about x goes to z' = y sin a + z cos a:
-    # lowering it (z, the approach, points down) takes a with the sign of y.
-    return float(roll_deg) if y >= 0 else -float(roll_deg)
-
-
-def grasp_variants(
-    T_robot_grasp: SE3, tilts_deg: Sequence[float] = DEFAULT_TILTS_DEG, *, level: bool = False
-) -> list[tuple[SE3, bool, float]]:
-    """(TCP pose, flipped, tilt in degrees) ways to take a grasp, in order of preference.
-
-    With ``level``, each tilt is measured from level (the robot's horizontal) instead of from
-    the affordance's own pose: the affordance is first turned about its y axis until its
-    closing axis is horizontal. For a grasp low over a floor what the fingers meet depends on
-    how the hand stands to the floor, not to the object's seen normals (which lean the
-    extracted approach by up to ``ExtractorConfig.max_tilt_deg``)."""
-    R = T_robot_grasp.rotation()
-    p = T_robot_grasp.translation
-    out = []
-    for tilt in tilts_deg:
-        for flipped in (False, True):
-            R_f = R @ (R_FLIP_Z if flipped else np.eye(3))
-            turn = float(tilt)
-            own = level_tilt_deg(R_f) if level else None
-            if own is not None:
-                turn = float(tilt) - own
-            R_tcp = R_f @ turn_about_y(turn)
-            out.append((SE3.from_rotation_and_translation(R_tcp, p), flipped, float(tilt)))
-    return out
-
-
-# Grasps whose centre is lower than this above a known box's floor take their tilts from level
-# (``grasp_variants(level=True)``), m: so low, what the fingers meet depends on how the hand
-# stands to the floor, while higher up grasps held about equally at every tilt
-# (docs/results.md).
-LEVEL_BELOW = 0.03
-
-
-def _low_over_floor(kinematics: ArmKinematics, p: NDArray[np.float64]) -> bool:
-    """The point ``p`` (3,) lies over a known box's floor, less than ``LEVEL_BELOW`` above it."""
-    box = kinematics.box_under(p)
-    return box is not None and bool(p[2] - box.floor_z < LEVEL_BELOW)
 
 
 def sweep_top(kinematics: ArmKinematics, T_pre: SE3) -> float:
@@ -197,6 +116,8 @@ def plan_grasp(
     lift_height: float = 0.22,
     level: bool | None = None,
     rolls_deg: Sequence[float] = DEFAULT_ROLLS_DEG,
+    yaws_deg: Sequence[float] = DEFAULT_YAWS_DEG,
+    width: float | None = None,
 ) -> GraspPlan:
     """The best way for ``arm`` to take the grasp at ``T_robot_grasp`` (see the module doc).
 
@@ -226,26 +147,38 @@ def plan_grasp(
             is already turned (a labelled plan taken again).
         rolls_deg: Rolls about the closing axis, thumb side down (``thumb_down_roll``), tried
             at the first tilt once no unrolled variant is feasible; () for none.
+        yaws_deg: Turns about the robot's vertical, tried at the first tilt once no tilt or
+            roll is feasible, those that fit ``width`` (``yaw_fits``); () for none.
+        width: The grasp's width, m (``GraspAffordance.width``); None: unknown.
     """
     if not (np.isfinite(prepose_offset) and prepose_offset >= 0):
         raise InputError(f"prepose_offset must be >= 0 m, got {prepose_offset}")
     q_cur = np.asarray(q_current, dtype=np.float64)
     if level is None:
-        level = _low_over_floor(kinematics, T_robot_grasp.translation)
-    base = [v for v in grasp_variants(T_robot_grasp, tilts_deg, level=level) if flips or not v[1]]
-    variants = [(T, flipped, tilt, 0.0) for T, flipped, tilt in base]
-    first = [v for v in base if v[2] == base[0][2]] if base else []
-    for roll in rolls_deg:
-        R_roll = _turn_about_x(thumb_down_roll(kinematics, arm, roll))
-        variants += [
-            (SE3.from_rotation_and_translation(T.rotation() @ R_roll, T.translation), f, t, roll)
-            for T, f, t in first
-        ]
+        level = low_over_floor(kinematics, T_robot_grasp.translation)
+    variants = hand_variants(
+        kinematics,
+        arm,
+        T_robot_grasp,
+        tilts_deg=tilts_deg,
+        flips=flips,
+        level=level,
+        rolls_deg=rolls_deg,
+        yaws_deg=yaws_deg,
+        width=width,
+    )
     # The hand and last wrist link are rigid in the TCP frame: a pose where they hit a box
     # collides whatever the arm does, and costs no IK to rule out.
-    free: list[tuple[SE3, SE3, bool, float, float, float]] = []
+    free: list[tuple[SE3, SE3, bool, float, float, float, float]] = []
     first_hit: str | None = None
-    for T_tcp, flipped, tilt, roll in variants:
+    for v in variants:
+        T_tcp, flipped, tilt, roll, yaw = (
+            v.T_robot_tcp,
+            v.flipped,
+            v.tilt_deg,
+            v.roll_deg,
+            v.yaw_deg,
+        )
         T_pre = prepose_of(T_tcp, prepose_offset)
         top_z = sweep_top(kinematics, T_pre)
         swept = kinematics.hand_sweep_collisions(arm, T_tcp, top_z=top_z)
@@ -265,15 +198,15 @@ def plan_grasp(
             if seen is not None:
                 first_hit = first_hit or f"hand: {seen}"
                 continue
-        free.append((T_tcp, T_pre, flipped, tilt, roll, top_z))
+        free.append((T_tcp, T_pre, flipped, tilt, roll, yaw, top_z))
     best: GraspPlan | None = None
     fallback: GraspPlan | None = None
-    for T_tcp, T_pre, flipped, tilt, roll, top_z in free:
-        if best is not None and (tilt, roll) != (best.tilt_deg, best.roll_deg):
-            break  # the first tilt (then roll) with a feasible variant wins
+    for T_tcp, T_pre, flipped, tilt, roll, yaw, top_z in free:
+        if best is not None and (tilt, roll, yaw) != (best.tilt_deg, best.roll_deg, best.yaw_deg):
+            break  # the first tilt (then roll, then yaw) with a feasible variant wins
         lift_z = max(T_tcp.translation[2] + lift_height, top_z)
         plan = _plan_variant(
-            kinematics, arm, T_tcp, T_pre, flipped, tilt, q_cur, q_other, lift_z, roll
+            kinematics, arm, T_tcp, T_pre, flipped, tilt, q_cur, q_other, lift_z, roll, yaw
         )
         if plan.feasible:
             if best is None or _joint_distance(plan.q_grasp, q_cur) < _joint_distance(
@@ -287,7 +220,7 @@ def plan_grasp(
     if fallback is not None and (fallback.reachable or first_hit is None):
         return fallback
     # Every variant's hand hits something: still tell whether the arm could get there at all.
-    T_tcp, flipped, tilt, _ = variants[0]
+    T_tcp, tilt = variants[0].T_robot_tcp, variants[0].tilt_deg
     T_pre = prepose_of(T_tcp, prepose_offset)
     ik = kinematics.solve_ik(arm, T_tcp, q_seed=q_cur, symmetric=True, restarts=0)
     return GraspPlan(
@@ -315,6 +248,7 @@ def _plan_variant(
     q_other: ArrayLike | None,
     lift_z: float,
     roll: float = 0.0,
+    yaw: float = 0.0,
 ) -> GraspPlan:
     def plan(
         q_g: NDArray[np.float64],
@@ -324,7 +258,18 @@ def _plan_variant(
         reason: str | None,
     ) -> GraspPlan:
         return GraspPlan(
-            arm, T_tcp, T_pre, q_g, q_p, flipped, tilt, reachable, free, reason, roll_deg=roll
+            arm,
+            T_tcp,
+            T_pre,
+            q_g,
+            q_p,
+            flipped,
+            tilt,
+            reachable,
+            free,
+            reason,
+            roll_deg=roll,
+            yaw_deg=yaw,
         )
 
     ik_g = kin.solve_ik(arm, T_tcp, q_seed=q_cur, avoid_collisions=True, q_other=q_other)
@@ -464,6 +409,7 @@ def label_affordances(
                 obstacles=obstacles,
                 segment=a.segments,
                 lift_height=lift_height,
+                width=a.width,
             )
         out.append(a.with_(labels=_labels(a, plans, current)))
         if until is not None and until(out[-1]):
@@ -526,6 +472,7 @@ def _labels(
         flipped=p.flipped,
         tilt_deg=p.tilt_deg,
         roll_deg=p.roll_deg,
+        yaw_deg=p.yaw_deg,
         tcp_wxyz_xyz=tuple(p.T_robot_tcp_grasp.wxyz_xyz),
         q_grasp=tuple(p.q_grasp),
         q_prepose=tuple(p.q_prepose),
@@ -539,16 +486,10 @@ def tcp_pose_from_labels(affordance: GraspAffordance, arm: Arm) -> SE3 | None:
 
 
 __all__ = [
-    "DEFAULT_ROLLS_DEG",
-    "DEFAULT_TILTS_DEG",
-    "LEVEL_BELOW",
     "SAFE_HEIGHT",
     "GraspPlan",
-    "grasp_variants",
     "label_affordances",
-    "level_tilt_deg",
     "plan_grasp",
     "prepose_of",
     "tcp_pose_from_labels",
-    "thumb_down_roll",
 ]

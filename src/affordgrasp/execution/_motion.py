@@ -127,6 +127,7 @@ class MotionPlanner:
                 flips=False,
                 lift_height=c.lift_height,
                 level=False,
+                yaws_deg=(),  # already turned as labelled
             )
             if not plan.feasible:
                 plan = None
@@ -141,6 +142,7 @@ class MotionPlanner:
                 obstacles=obstacles,
                 segment=affordance.segments,
                 lift_height=c.lift_height,
+                width=affordance.width,
             )
         if raise_on_failure and not plan.feasible:
             code: FailureCode = "unreachable" if not plan.reachable else "collided"

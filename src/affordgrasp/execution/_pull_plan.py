@@ -21,10 +21,10 @@ from affordgrasp.execution._feasibility import (
     plan_grasp,
     straight_up,
     sweep_top,
-    turn_about_y,
 )
 from affordgrasp.execution._kinematics import ArmKinematics
 from affordgrasp.execution._placing import top_down_at
+from affordgrasp.execution._variants import turn_about_y
 from affordgrasp.geometry import SE3
 from affordgrasp.robot import Arm
 
@@ -131,6 +131,7 @@ def plan_pull(
             flips=False,
             lift_height=0.0,
             level=False,
+            yaws_deg=(),  # the pull's own headings turn it
         )
         if not press.feasible:
             continue

@@ -265,6 +265,8 @@ def _execute_at_stance(
             g.affordance.T_robot_grasp,
             reason or "failed",
             seen_points=None if seg is None else seg.cloud.points,
+            labels=None if seg is None else seg.labels,
+            segments=g.affordance.segments,
         )
     return GraspRecord(
         index=index,
@@ -396,6 +398,8 @@ def run_episode(
             result = pipeline.process(cloud)
             rgb = frame.rgb
         seg = result.segmentation
+        if seg is not None:
+            memory.follow(seg.cloud.points, seg.labels)  # where the failed objects are now
         obstacles = None if seg is None else SeenObstacles(seg.cloud.points, seg.labels)
         context = SelectionContext(cell.source_box, memory, seg)
         # Lazily (the default): in the policy's order until one is executable; what the
@@ -478,6 +482,8 @@ def run_episode(
                 chosen.T_robot_grasp,
                 report.reason or "failed",
                 seen_points=None if seg is None else seg.cloud.points,
+                labels=None if seg is None else seg.labels,
+                segments=chosen.segments,
             )
         record = GraspRecord(
             index=len(grasps),

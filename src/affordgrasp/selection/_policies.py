@@ -180,6 +180,12 @@ class ClearanceAware:
             scaled by :meth:`off_centre` (0 in the middle, 1 at an end): held off its middle, a
             long object's weight turns it about the closing axis and out of the fingers (the
             floating hand's trials are in docs/results.md).
+        low_off_centre_cost: ``off_centre_cost`` for a grasp whose centre is lower than
+            ``low_height`` over the floor: the hand closes above it with only the fingertips
+            and the thumb tip on the object, which a lever turns out of them (traced misses in
+            docs/results.md).
+        low_height: Below this over the floor a grasp closes with the TCP this high
+            (``ExecutorConfig.close_height``), m.
         max_object_failures: Grasps on an object that has resisted this many are skipped
             ("resisted N grasps"): what failed three times from different spots is beyond this
             hand, and more tries only add failures.
@@ -202,6 +208,8 @@ class ClearanceAware:
     narrow_grasps: tuple[float, float] = (0.025, 0.026)
     min_part_height: float = 0.010
     off_centre_cost: float = 2.0
+    low_off_centre_cost: float = 6.0
+    low_height: float = 0.04
     max_object_failures: int = 3
 
     def __post_init__(self) -> None:
@@ -215,10 +223,11 @@ class ClearanceAware:
                 "ClearanceAware.max_object_failures must be an integer >= 1, "
                 f"got {self.max_object_failures!r}"
             )
-        for name in ("min_grasp_height", "min_part_height", "off_centre_cost"):
+        costs = ("off_centre_cost", "low_off_centre_cost")
+        for name in ("min_grasp_height", "min_part_height", "low_height", *costs):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
-                unit = "" if name == "off_centre_cost" else " m"
+                unit = "" if name in costs else " m"
                 raise InputError(f"ClearanceAware.{name} must be >= 0{unit}, got {value!r}")
 
     def high_enough(self, a: GraspAffordance, floor_z: float) -> bool:
@@ -234,14 +243,17 @@ class ClearanceAware:
         return any((a.width >= w or a.whole) and h >= low for w, low in self.wide_grasps)
 
     def failed_segments(self, context: SelectionContext, tree: cKDTree | None) -> list[set[int]]:
-        """For each past failure, the labels of the segments seen near it now."""
+        """For each past failure, the labels of the segments seen near it now, and of its
+        object as the memory followed it (``FailureMemory.follow``): an object a failed grasp
+        pushed away from the spot still counts as the one that resisted."""
         seg = context.segmentation
         if seg is None or tree is None:
             return []
         out = []
         for f in context.memory.failures:
             idx = tree.query_ball_point(f.position, r=self.object_radius)
-            out.append({int(v) for v in seg.labels[np.asarray(idx, dtype=np.intp)]} - {-1})
+            near = {int(v) for v in seg.labels[np.asarray(idx, dtype=np.intp)]} - {-1}
+            out.append(near | set(f.object_segments))
         return out
 
     def opened(self, a: GraspAffordance) -> float:
@@ -342,7 +354,10 @@ class ClearanceAware:
             if d < self.failure_radius:
                 c += 3.0 if k < 3 else 1.0
         if seg is not None and len(seg.cloud):
-            c += self.off_centre_cost * self.off_centre(a, seg)
+            low = float(a.position[2]) - context.box.floor_z < self.low_height
+            c += (self.low_off_centre_cost if low else self.off_centre_cost) * self.off_centre(
+                a, seg
+            )
         c -= 0.5 * float(a.score)
         c -= 2.0 * float(a.position[2] - context.box.floor_z)  # tie-break: higher is better
         return c

@@ -13,6 +13,7 @@ point is ``labels_at(frame, cloud.pixels)`` (survives ``cloud.select``), and
 box, intrinsics). Hand-made scenes: list ``Cuboid``, ``Cylinder``, ``Pipe``, ``Table`` and
 ``box_walls(box)`` in the robot frame, take a camera from ``head_camera(look_at)`` and call
 ``render(primitives, intrinsics, T_robot_camera)``; depth is exact camera z at pixel centres.
+``segmentation_of(points_0, points_1, ...)`` is a hand-made ``Segmentation`` of point sets.
 """
 
 from affordgrasp.testing._primitives import (
@@ -33,6 +34,7 @@ from affordgrasp.testing._render import (
     render,
 )
 from affordgrasp.testing._scenes import DEFAULT_BOX, SyntheticScene, cluttered_box_scene
+from affordgrasp.testing._segmented import segmentation_of
 
 __all__ = [
     "DEFAULT_BOX",
@@ -51,4 +53,5 @@ __all__ = [
     "kinect_sigma",
     "labels_at",
     "render",
+    "segmentation_of",
 ]
