@@ -566,3 +566,33 @@ def test_a_grasp_is_turned_about_the_vertical_only_while_the_object_fits_the_ope
     )
     assert not wide.feasible and wide.yaw_deg == 0.0
     assert yaw_fits(0.07, 40.0) and not yaw_fits(0.11, 30.0) and yaw_fits(None, 40.0)
+
+
+def test_whether_an_arm_can_place_is_answered_once_per_self_model_and_other_arm(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``can_place`` does not depend on where the arm is now, only on the boxes and the other
+    arm: asked again from another arm pose it gives the first answer without planning again;
+    with the other arm elsewhere, or for another self-model, it plans again."""
+    from affordgrasp.execution import _placing
+
+    planned: list[str] = []
+    real = _placing._can_place
+
+    def counting(*args: object, **kwargs: object) -> str | None:
+        planned.append(str(args[1]))
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(_placing, "_can_place", counting)
+    fresh = ArmKinematics({"source": DEFAULT_SOURCE_BOX, "target": DEFAULT_TARGET_BOX})
+    home = fresh.home("right")
+    first = _placing.can_place(fresh, "right", DEFAULT_TARGET_BOX, q_current=home)
+    moved = home + 0.1
+    assert _placing.can_place(fresh, "right", DEFAULT_TARGET_BOX, q_current=moved) == first
+    assert planned == ["right"]
+    _placing.can_place(
+        fresh, "right", DEFAULT_TARGET_BOX, q_current=home, q_other=fresh.park("left")
+    )
+    another = ArmKinematics({"source": DEFAULT_SOURCE_BOX, "target": DEFAULT_TARGET_BOX})
+    _placing.can_place(another, "right", DEFAULT_TARGET_BOX, q_current=home)
+    assert planned == ["right"] * 3

@@ -5,6 +5,7 @@ the feasibility labels ask before they take a grasp with that arm).
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -115,7 +116,32 @@ def can_place(
 ) -> str | None:
     """Why ``arm`` cannot carry objects into ``target_box``, or None when it can: it needs a
     release pose above the box and a collision-free joint path to it from a top-down pose
-    above every other known box (where it lifts objects)."""
+    above every other known box (where it lifts objects).
+
+    The answer depends on the known boxes and the other arm, not on where ``arm`` is now
+    (``q_current`` only seeds the IK): it is kept per self-model, target box and other arm's
+    joints (to 1 mrad), and the first answer serves every later look."""
+    key = (arm, target_box, None if q_other is None else tuple(np.round(q_other, 3)))
+    known = _PLACEABLE.setdefault(kinematics, {})
+    if key not in known:
+        known[key] = _can_place(kinematics, arm, target_box, q_current=q_current, q_other=q_other)
+    return known[key]
+
+
+# Per self-model, the answers of ``can_place``; a self-model's boxes never change.
+_PLACEABLE: weakref.WeakKeyDictionary[ArmKinematics, dict[object, str | None]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _can_place(
+    kinematics: ArmKinematics,
+    arm: Arm,
+    target_box: BoxSpec,
+    *,
+    q_current: ArrayLike,
+    q_other: ArrayLike | None = None,
+) -> str | None:
     found = find_place_pose(
         kinematics, arm, target_box, R_robot_tcp=R_TOP_DOWN, q_seed=q_current, q_other=q_other
     )

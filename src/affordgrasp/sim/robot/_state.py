@@ -16,8 +16,10 @@ from affordgrasp.sim.robot._layout import LAYOUT, SIDES, ArmarLayout
 # MuJoCo cameras look along -z with y up; OpenCV along +z with y down: 180° about x.
 R_MUJOCO_OPENCV = np.diag([1.0, -1.0, -1.0])
 
-# A hand commanded closed whose fingers and thumb both reach this closure holds nothing.
-EMPTY_CLOSURE = 0.97
+# A hand commanded closed whose fingers and thumb both reach this closure holds nothing: closed
+# on nothing they read 0.989-0.995, pinching a thin edge 0.970-0.974 (docs/results.md; the
+# executor's ``ExecutorConfig.empty_closure`` is the same).
+EMPTY_CLOSURE = 0.985
 
 
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
