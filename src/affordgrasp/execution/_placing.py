@@ -121,7 +121,8 @@ def can_place(
     The answer depends on the known boxes and the other arm, not on where ``arm`` is now
     (``q_current`` only seeds the IK): it is kept per self-model, target box and other arm's
     joints (to 1 mrad), and the first answer serves every later look."""
-    key = (arm, target_box, None if q_other is None else tuple(np.round(q_other, 3)))
+    other = None if q_other is None else np.asarray(q_other, dtype=np.float64)
+    key = (arm, target_box, None if other is None else tuple(np.round(other, 3).tolist()))
     known = _PLACEABLE.setdefault(kinematics, {})
     if key not in known:
         known[key] = _can_place(kinematics, arm, target_box, q_current=q_current, q_other=q_other)
