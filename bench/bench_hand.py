@@ -42,7 +42,7 @@ import numpy as np
 
 import affordgrasp  # noqa: F401  (chooses headless OpenGL before MuJoCo is imported)
 from affordgrasp.execution import grasp_variants
-from affordgrasp.execution._variants import turn_about_z
+from affordgrasp.execution._variants import turn_about_x, turn_about_z
 from affordgrasp.geometry import SE3
 from affordgrasp.sim import robot
 from affordgrasp.sim.objects import MATERIALS, ObjectSpec, Part, add_object
@@ -143,7 +143,7 @@ def holds(
     top_down = SE3.from_rotation_and_translation(R_TOP_DOWN, np.zeros(3))
     R = grasp_variants(top_down, (tilt_deg,))[0][0].rotation()
     if roll_deg:
-        R = R @ _turn_about_x(_thumb_down_sign(side) * roll_deg)
+        R = R @ turn_about_x(_thumb_down_sign(side) * roll_deg)
     if yaw_deg:
         R = turn_about_z(yaw_deg) @ R
 
@@ -171,11 +171,6 @@ def holds(
     run(1.0)
     body = model.body(f"obj/{obj.name}").id
     return bool(data.xipos[body, 2] > 0.10)
-
-
-def _turn_about_x(deg: float) -> np.ndarray:
-    a = np.deg2rad(deg)
-    return np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
 
 
 def _thumb_down_sign(side: str) -> float:

@@ -577,13 +577,13 @@ def test_whether_an_arm_can_place_is_answered_once_per_self_model_and_other_arm(
     from affordgrasp.execution import _placing
 
     planned: list[str] = []
-    real = _placing._can_place
+    real = _placing._placing_verdict
 
     def counting(*args: object, **kwargs: object) -> str | None:
         planned.append(str(args[1]))
         return real(*args, **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(_placing, "_can_place", counting)
+    monkeypatch.setattr(_placing, "_placing_verdict", counting)
     fresh = ArmKinematics({"source": DEFAULT_SOURCE_BOX, "target": DEFAULT_TARGET_BOX})
     home = fresh.home("right")
     first = _placing.can_place(fresh, "right", DEFAULT_TARGET_BOX, q_current=home)

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from affordgrasp.execution._kinematics import ArmKinematics
+from affordgrasp.execution._variants import turn_about_z
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.robot import Arm
 
@@ -79,9 +80,7 @@ def top_down_rotations(R_robot_tcp: NDArray[np.float64]) -> list[NDArray[np.floa
 def top_down_at(heading: float) -> NDArray[np.float64]:
     """The top-down TCP orientation (approach along the robot's -z) whose closing (x) axis
     has ``heading``, rad."""
-    c, s = np.cos(heading), np.sin(heading)
-    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return Rz @ R_TOP_DOWN
+    return turn_about_z(np.rad2deg(heading)) @ R_TOP_DOWN
 
 
 def find_place_pose(
@@ -125,7 +124,7 @@ def can_place(
     key = (arm, target_box, None if other is None else tuple(np.round(other, 3).tolist()))
     known = _PLACEABLE.setdefault(kinematics, {})
     if key not in known:
-        known[key] = _can_place(kinematics, arm, target_box, q_current=q_current, q_other=q_other)
+        known[key] = _placing_verdict(kinematics, arm, target_box, q_current, q_other)
     return known[key]
 
 
@@ -135,16 +134,16 @@ _PLACEABLE: weakref.WeakKeyDictionary[ArmKinematics, dict[object, str | None]] =
 )
 
 
-def _can_place(
+def _placing_verdict(
     kinematics: ArmKinematics,
     arm: Arm,
     target_box: BoxSpec,
-    *,
-    q_current: ArrayLike,
-    q_other: ArrayLike | None = None,
+    q_seed: ArrayLike,
+    q_other: ArrayLike | None,
 ) -> str | None:
+    """``can_place``'s answer, planned afresh from ``q_seed``."""
     found = find_place_pose(
-        kinematics, arm, target_box, R_robot_tcp=R_TOP_DOWN, q_seed=q_current, q_other=q_other
+        kinematics, arm, target_box, R_robot_tcp=R_TOP_DOWN, q_seed=q_seed, q_other=q_other
     )
     if found is None:
         return f"the {arm} arm cannot reach a release pose above the target box"

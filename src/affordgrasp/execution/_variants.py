@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from affordgrasp.affordances import ExtractorConfig
 from affordgrasp.execution._kinematics import R_FLIP_Z, ArmKinematics
 from affordgrasp.geometry import SE3
 from affordgrasp.robot import Arm
@@ -42,8 +43,9 @@ DEFAULT_ROLLS_DEG: tuple[float, ...] = (45.0, 50.0, 40.0)
 # along the turned closing direction fits the open hand (``MAX_OPENING``).
 DEFAULT_YAWS_DEG: tuple[float, ...] = (30.0, -30.0, 40.0, -40.0)
 
-# The widest the hand opens, m (``ExtractorConfig.max_opening``).
-MAX_OPENING = 0.12
+# The widest the hand opens, m, and what an affordance's width adds to the object's extent.
+MAX_OPENING = ExtractorConfig().max_opening
+WIDTH_CLEARANCE = ExtractorConfig().clearance
 
 
 @dataclass(frozen=True)
@@ -83,17 +85,20 @@ def turn_about_z(deg: float) -> NDArray[np.float64]:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def yaw_fits(width: float | None, yaw_deg: float, clearance: float = 0.01) -> bool:
-    """A grasp ``width`` m wide (the object's extent plus ``clearance``) still fits the open
-    hand with its closing direction turned ``yaw_deg`` about the vertical: the extent across
-    grows as 1 / cos. True for an unknown width."""
+def yaw_fits(width: float | None, yaw_deg: float) -> bool:
+    """A grasp ``width`` m wide (the object's extent plus ``WIDTH_CLEARANCE``) still fits the
+    open hand with its closing direction turned ``yaw_deg`` about the vertical: the extent
+    across grows as 1 / cos. True for an unknown width."""
     if width is None:
         return True
-    across = max(0.0, width - clearance) / np.cos(np.deg2rad(yaw_deg)) + clearance
+    c = WIDTH_CLEARANCE
+    across = max(0.0, width - c) / np.cos(np.deg2rad(yaw_deg)) + c
     return bool(across <= MAX_OPENING)
 
 
-def _turn_about_x(deg: float) -> NDArray[np.float64]:
+def turn_about_x(deg: float) -> NDArray[np.float64]:
+    """Rotation by ``deg`` degrees about x: post-multiplied, a roll about the TCP's x (the
+    closing direction)."""
     a = np.deg2rad(deg)
     c, s = np.cos(a), np.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
@@ -167,7 +172,7 @@ def hand_variants(
     out = [HandVariant(T, f, t) for T, f, t in base]
     first = [v for v in base if v[2] == base[0][2]] if base else []
     for roll in rolls_deg:
-        R_roll = _turn_about_x(thumb_down_roll(kinematics, arm, roll))
+        R_roll = turn_about_x(thumb_down_roll(kinematics, arm, roll))
         out += [
             HandVariant(
                 SE3.from_rotation_and_translation(T.rotation() @ R_roll, T.translation), f, t, roll

@@ -261,13 +261,7 @@ def _execute_at_stance(
     robot.wait(cfg.settle_s)
     verdict = judge(before, cell.object_states(), robot_reason=reason)
     if outcome != "placed":
-        memory.record(
-            g.affordance.T_robot_grasp,
-            reason or "failed",
-            seen_points=None if seg is None else seg.cloud.points,
-            labels=None if seg is None else seg.labels,
-            segments=g.affordance.segments,
-        )
+        memory.record_grasp(g.affordance, reason or "failed", seg)
     return GraspRecord(
         index=index,
         affordance={**g.affordance.to_dict(), "labels": g.in_base.labels.to_dict()},
@@ -478,13 +472,7 @@ def run_episode(
         verdict = judge(before, cell.object_states(), robot_reason=report.reason)
         if report.outcome_hint != "placed":
             # The robot's own account: it knows it did not place anything.
-            memory.record(
-                chosen.T_robot_grasp,
-                report.reason or "failed",
-                seen_points=None if seg is None else seg.cloud.points,
-                labels=None if seg is None else seg.labels,
-                segments=chosen.segments,
-            )
+            memory.record_grasp(chosen, report.reason or "failed", seg)
         record = GraspRecord(
             index=len(grasps),
             affordance=chosen.to_dict(),

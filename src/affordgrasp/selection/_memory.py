@@ -6,8 +6,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from affordgrasp.affordances import GraspAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import SE3
+from affordgrasp.perception import Segmentation
 
 # Radius around a failed grasp whose seen points are kept to tell later whether the spot has
 # changed, m, and the mean point displacement that counts as a change, m (a look's voxelised
@@ -108,6 +110,19 @@ class FailureMemory:
                 segs = frozenset(int(k) for k in segments)
         self.failures.append(
             FailedGrasp(T_robot_grasp, reason, len(self.failures), seen, obj, segs)
+        )
+
+    def record_grasp(
+        self, affordance: GraspAffordance, reason: str, seen: Segmentation | None
+    ) -> None:
+        """Remember that ``affordance`` failed, with the look ``seen`` it was chosen in (its
+        spot and its object, see ``record``)."""
+        self.record(
+            affordance.T_robot_grasp,
+            reason,
+            seen_points=None if seen is None else seen.cloud.points,
+            labels=None if seen is None else seen.labels,
+            segments=affordance.segments,
         )
 
     def follow(self, points: ArrayLike, labels: ArrayLike) -> None:
