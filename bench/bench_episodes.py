@@ -44,6 +44,9 @@ TARGET_CLEARED = {"paper": 0.97, "full": 0.90}
 TARGET_SUCCESS = 0.85
 TARGET_GAVE_UP = 0.10  # share of episodes ending "no reachable affordance" with objects left
 TARGET_WALL_S = 60.0
+# RESULT.json's ``canceled`` when only flat parts beyond the hand were left in view
+# (affordgrasp.experiments.ONLY_FLAT_PARTS; not imported here, which would load MuJoCo).
+ONLY_FLAT_PARTS = "only flat parts beyond the hand are left"
 
 
 @dataclass(frozen=True)
@@ -216,6 +219,9 @@ class Summary:
     pulls: Counter[str] = field(default_factory=Counter)
     gave_up: int = 0  # episodes ended "no reachable affordance" with objects left
     stopped_by: Counter[str] = field(default_factory=Counter)  # refusal kinds of what is left
+    # The referee's kinds of the objects left when the robot stopped with only flat parts
+    # beyond its hand in view: how often that judgement named a plate.
+    flat_left: Counter[str] = field(default_factory=Counter)
 
     @property
     def success_rate(self) -> float:
@@ -273,6 +279,13 @@ def summarize(episodes: Sequence[dict[str, Any]]) -> dict[tuple[str, str], Summa
                 for r in rs
             ),
             stopped_by=stopped_by,
+            flat_left=Counter(
+                Path(o["source"]).stem if "/" in o["source"] else o["source"]
+                for r in rs
+                if r["canceled"] == ONLY_FLAT_PARTS
+                for o in r["objects"]
+                if o["in_box"]
+            ),
         )
     return out
 
@@ -412,6 +425,11 @@ def format_report(doc: dict[str, Any]) -> str:
         if s.stopped_by:
             top = ", ".join(f"{k} {v}" for k, v in s.stopped_by.most_common(4))
             lines.append(f"{pad}  what stopped the robot (candidates left): {top}")
+        if s.flat_left:
+            kinds = ", ".join(f"{k} {v}" for k, v in s.flat_left.most_common())
+            lines.append(
+                f"{pad}  left as flat parts beyond the hand (the referee's kinds): {kinds}"
+            )
     errors = doc.get("errors", [])
     lines.append(f"episodes that raised: {len(errors)}")
     for err in errors:

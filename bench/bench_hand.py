@@ -17,16 +17,23 @@ Part 1c, ``--yaws``: the same trials with the hand turned about the vertical, as
 turn a grasp whose forearm meets a wall (``DEFAULT_YAWS_DEG``): the closing direction crosses
 the object at that angle, at -15°, TCP 2, 3 and 4 cm up, the right hand.
 
+Part 1d, ``--wide``: plates wider than the hand opens (20 cm across the closing direction),
+10, 12 and 15 mm thick, lying flat, taken at an edge as the extractors offer it: the fingers
+beyond the edge and the thumb on top, or the other way round, the edge -3 to +3 cm from the TCP
+(5 positions), TCP 0-3 cm up (4 heights), every tilt of part 1: 100 trials per plate and side.
+
 Part 2, ``--census N``: the settled scenes of seeds 0..N-1, built as ``run_episode`` builds
 them. Simulator ground truth, used here only to count: plates lying flat (their box's height
-under ``--flat`` thickness) that are thinner than the thinnest plate the hand held in part 1.
+under ``--flat`` thickness) that are thinner than the thinnest plate the hand held in part 1,
+and plates lying flat whose narrower side is wider than the hand closes around
+(``WHOLE_WIDTH``), which part 1d finds beyond the hand however thick.
 No one-hand grasp lifts those: nothing gets under a rigid plate on a flat floor, and pushing
 it against a wall does not tilt it (to tilt, its end at the wall would have to rise, and the
 only push that could raise it, the wall's, acts no higher than the hand's pull on the plate's
 top: together they press that end down). Only luck (another object pushed under it) or a
 second hand lifts them.
 
-    python bench/bench_hand.py [--rolls] [--yaws] [--census 25]
+    python bench/bench_hand.py [--rolls] [--yaws] [--wide] [--census 25]
 """
 
 from __future__ import annotations
@@ -113,6 +120,40 @@ def pipe(diameter: float) -> ObjectSpec:
     return _spec(
         f"pipe_{diameter * 100:.0f}cm", [Part("cylinder", (r, 0.1, 0.0), (0, 0, r), q)], "pvc"
     )
+
+
+def wide_plate(thickness: float, edge: float, fingers_out: bool) -> ObjectSpec:
+    """A steel plate 20 cm across the closing direction and 12 cm along the palm, lying flat,
+    its edge at x = ``edge``: the plate reaches towards the thumb (-x, the fingers beyond the
+    edge) when ``fingers_out``, else towards the fingers (+x, the thumb beyond it)."""
+    s = -1.0 if fingers_out else 1.0
+    t = thickness
+    side = "fingers" if fingers_out else "thumb"
+    return _spec(
+        f"wide_plate_{t * 1000:.0f}mm_{side}_out_{edge * 1000:+.0f}",
+        [_box((0.10, 0.06, t / 2), (edge + s * 0.10, 0, t / 2))],
+        "steel",
+    )
+
+
+WIDE_MM = (10, 12, 15)
+EDGES = (-0.03, -0.015, 0.0, 0.015, 0.03)
+
+
+def wide_table() -> dict[tuple[int, bool], int]:
+    """(thickness mm, fingers beyond the edge) -> trials held of 100 (``EDGES`` x TCP 0-3 cm
+    up x ``TILTS_DEG``)."""
+    out = {}
+    for mm, fingers_out in itertools.product(WIDE_MM, (True, False)):
+        out[(mm, fingers_out)] = sum(
+            holds(wide_plate(mm / 1000, edge, fingers_out), h, tilt, 0.0)
+            for edge in EDGES
+            for h in (0.0, 0.01, 0.02, 0.03)
+            for tilt in TILTS_DEG
+        )
+        print(".", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    return out
 
 
 def probe_objects() -> list[ObjectSpec]:
@@ -254,10 +295,15 @@ def thinnest_plate_held(table: dict[str, dict[tuple[float, float], int]]) -> flo
     return min(held) / 1000 if held else None
 
 
-def census(n_seeds: int, flat: float) -> tuple[int, list[tuple[int, str, float]]]:
+# The widest whole object the hand closes around: the extractors' opening less clearance.
+WHOLE_WIDTH = 0.11
+
+
+def census(n_seeds: int, flat: float) -> tuple[int, list[tuple[int, str, float, str]]]:
     """Objects in the box over the settled scenes of seeds 0..n-1, and (seed, name, height of
-    its bounding box) of the plates among them lying flat, thinner than ``flat``. Simulator
-    ground truth: for counting only."""
+    its bounding box, why) of the plates among them lying flat that are thinner than ``flat``
+    ("thin") or whose narrower side is wider than ``WHOLE_WIDTH`` ("wide"). Simulator ground
+    truth: for counting only."""
     from affordgrasp.experiments._episode import EpisodeConfig
     from affordgrasp.sim.cell import CellConfig, build_scene
     from affordgrasp.sim.objects import generate_objects
@@ -268,12 +314,18 @@ def census(n_seeds: int, flat: float) -> tuple[int, list[tuple[int, str, float]]
     for seed in range(n_seeds):
         rng = np.random.default_rng(seed)  # as run_episode draws it
         specs = generate_objects(rng, cfg.n_objects)
+        sizes = {o.name: sorted(2 * v for v in o.parts[0].size) for o in specs}
         cell, _ = build_scene(specs, seed=rng, config=CellConfig(robot=True, sleep=cfg.sleep))
         for s in cell.object_states():
             in_box += s.in_box
+            if not (s.in_box and s.source == "plate"):
+                continue
+            thick, narrow, _ = sizes[s.name]
             tall = float(s.aabb_max[2] - s.aabb_min[2])
-            if s.in_box and s.source == "plate" and tall < flat:
-                out.append((seed, s.name, tall))
+            if tall < flat:
+                out.append((seed, s.name, tall, "thin"))
+            elif tall < thick + 0.005 and narrow > WHOLE_WIDTH:  # flat, however thick
+                out.append((seed, s.name, tall, "wide"))
         print(".", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
     return in_box, out
@@ -285,6 +337,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--rolls", action="store_true", help="also the rolled hand's table")
     ap.add_argument(
         "--yaws", action="store_true", help="also the table of turns about the vertical"
+    )
+    ap.add_argument(
+        "--wide", action="store_true", help="also edge grasps on plates wider than the hand"
     )
     ap.add_argument(
         "--flat", type=float, default=None, help="census threshold, m (default: thinnest held)"
@@ -327,15 +382,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{'object':32s} {head}")
         for name, row in yaws.items():
             print(f"{name:32s} " + " ".join(f"{row[y]:>5d}/9" for y in YAWS_DEG))
+    if args.wide:
+        table_w = wide_table()
+        print("plates 20 cm across lying flat, taken at an edge: held of 100 (5 edge positions x")
+        print("TCP 0-3 cm up x 5 tilts)")
+        for mm in WIDE_MM:
+            print(f"  {mm:2d} mm: fingers beyond the edge {table_w[(mm, True)]:3d}/100, "
+                  f"thumb beyond it {table_w[(mm, False)]:3d}/100")  # fmt: skip
     if args.census:
         flat = args.flat if args.flat is not None else (thin if thin is not None else 0.016)
         total, rows = census(args.census, flat)
         print(
-            f"seeds 0-{args.census - 1}: {len(rows)} plates start lying flat, "
-            f"thinner than {flat * 1000:.0f} mm:"
+            f"seeds 0-{args.census - 1}: {len(rows)} plates start lying flat, thinner than "
+            f"{flat * 1000:.0f} mm or wider than {WHOLE_WIDTH * 100:.0f} cm across:"
         )
-        for seed, name, tall in rows:
-            print(f"  seed {seed:3d} {name:12s} {tall * 1000:4.1f} mm")
+        for seed, name, tall, why in rows:
+            print(f"  seed {seed:3d} {name:12s} {tall * 1000:4.1f} mm high, {why}")
         rest = total - len(rows)
         print(
             f"the other {rest} of {total} objects ({rest / total:.0%}) are the most one-hand "

@@ -89,3 +89,26 @@ def test_first_seed_runs_held_out_seeds_and_bad_arguments_are_refused(tmp_path: 
         bench.main(["--first-seed", "-1", "--out", str(tmp_path / "x.json")])
     assert refused.value.code == 2  # argparse's usage error
     assert not (tmp_path / "x.json").exists()
+
+
+def test_a_stop_with_only_flat_parts_left_is_not_giving_up_and_the_report_names_what_was_left(
+    tmp_path: Path,
+) -> None:
+    """An episode that ran the single-plate scene of ``test_episode`` stops with only flat parts
+    in view: the campaign does not count it as giving up, and the report lists the referee's
+    kinds of what was left beside it."""
+    from affordgrasp.experiments import ONLY_FLAT_PARTS
+
+    assert bench.ONLY_FLAT_PARTS == ONLY_FLAT_PARTS  # the copy the script matches on
+    plate = tmp_path / "plate.stl"
+    trimesh.creation.box([0.25, 0.12, 0.008]).export(plate)
+    out = tmp_path / "episodes.json"
+    task = bench.Task("clearance", 2, 1, (str(plate),))
+    doc = bench.run_campaign([task], workers=1, out=out, meta={}, log=io.StringIO())
+    (episode,) = doc["episodes"]
+    assert episode["canceled"] == ONLY_FLAT_PARTS
+    (s,) = bench.summarize(doc["episodes"]).values()
+    assert s.gave_up == 0 and s.flat_left == {"plate": 1}
+    assert "left as flat parts beyond the hand (the referee's kinds): plate 1" in (
+        bench.format_report(doc)
+    )

@@ -26,6 +26,19 @@ def test_the_hand_holds_a_15mm_plate_lying_flat_and_no_4mm_one() -> None:
             assert not bench.holds(thin, height, tilt, 0.0), (tilt, height)
 
 
+def test_a_15mm_plate_wider_than_the_hand_is_not_held_by_its_edge() -> None:
+    """The 15 mm plate the hand lifts when it is 6 cm across is not lifted when it is 20 cm
+    across and taken at its edge, with the fingers beyond the edge or the thumb, TCP on the
+    edge at the floor or 1 cm up, at -15°."""
+    for fingers_out in (True, False):
+        wide = bench.wide_plate(0.015, 0.0, fingers_out)
+        (part,) = wide.parts
+        ends = sorted(part.pos[0] + k * part.size[0] for k in (-1, 1))
+        assert ends == pytest.approx([-0.2, 0.0] if fingers_out else [0.0, 0.2])  # under the TCP
+        for height in (0.0, 0.01):
+            assert not bench.holds(wide, height, -15.0, 0.0), (fingers_out, height)
+
+
 def test_the_table_names_the_thinnest_plate_held() -> None:
     """A two-plate table: the thinnest plate held is the 15 mm one, not the 4 mm one."""
     table = bench.hold_table(

@@ -10,7 +10,7 @@ import trimesh
 
 from affordgrasp.cli import main
 from affordgrasp.errors import InputError
-from affordgrasp.experiments import EpisodeConfig, judge, run_episode
+from affordgrasp.experiments import ONLY_FLAT_PARTS, EpisodeConfig, judge, run_episode
 
 RESULT_FIELDS = {
     "mode",
@@ -108,13 +108,33 @@ def test_a_plate_too_thin_for_the_hand_is_left_with_that_reason(
     assert code == 0
     doc = json.loads(out.read_text())
     assert doc["objects_cleared"] == 0 and doc["grasp_executions"] == 0
-    assert doc["canceled"] == "no reachable affordance"
+    assert doc["canceled"] == ONLY_FLAT_PARTS
+    assert doc["pulls"] == []
     assert doc["left"], "the plate was not seen"
     biggest = doc["left"][0]
     assert biggest["height_over_floor"] < 0.012
     assert biggest["candidates"] >= 1
     assert all(k.startswith("policy: flat part too thin") for k in biggest["refusals"])
     assert "flat part too thin for the hand" in capsys.readouterr().out
+
+
+def test_a_thick_plate_wider_than_the_hand_opens_is_left_with_that_reason(tmp_path: Path) -> None:
+    """A 15 mm plate 25 x 16 cm lying flat: thick enough, but too wide to close around and
+    held by no edge grasp. The robot spends no grasp and no pull on it and stops, naming it a
+    flat part wider than the hand opens."""
+    plate = tmp_path / "plate.stl"
+    trimesh.creation.box([0.25, 0.16, 0.015]).export(plate)
+    out = tmp_path / "result.json"
+    code = main(["run", "--seed", "2", "--objects", str(plate), "--n-objects", "1",
+                 "--out", str(out)])  # fmt: skip
+    assert code == 0
+    doc = json.loads(out.read_text())
+    assert doc["grasp_executions"] == 0 and doc["pulls"] == []
+    assert doc["canceled"] == ONLY_FLAT_PARTS
+    biggest = doc["left"][0]
+    assert 0.012 < biggest["height_over_floor"] < 0.022
+    assert biggest["refusals"]
+    assert all(k.startswith("policy: flat part wider than the hand") for k in biggest["refusals"])
 
 
 def test_a_cable_canal_lying_open_side_up_is_lifted_by_a_grasp_around_all_of_it(

@@ -7,10 +7,12 @@ import pytest
 
 from affordgrasp.affordances import FeasibilityLabels, GraspAffordance, grasp_frame
 from affordgrasp.errors import InputError
+from affordgrasp.experiments._left import only_flat_parts
 from affordgrasp.geometry import BoxSpec
 from affordgrasp.io import PointCloud
 from affordgrasp.perception import Segmentation
 from affordgrasp.selection import (
+    FLAT_PART,
     ClearanceAware,
     FailureMemory,
     HighestFirst,
@@ -250,6 +252,56 @@ def test_clearance_takes_a_low_grasp_across_a_whole_thick_plate() -> None:
     for bad in (((0.05, float("nan")),), ((0.05,),)):
         with pytest.raises(InputError, match="wide_grasps"):
             ClearanceAware(wide_grasps=bad)  # type: ignore[arg-type]
+
+
+def _slab(
+    x: float, y: float, across: float, along: float, top: float, turn_deg: float = 30.0
+) -> np.ndarray:
+    """The seen top of a flat part lying on the floor of ``BOX``: a grid of points ``across``
+    (box x) by ``along`` (box y) m, ``top`` m over the floor, turned about the vertical."""
+    u, v = np.meshgrid(
+        np.linspace(-across / 2, across / 2, 25), np.linspace(-along / 2, along / 2, 40)
+    )
+    c, s = np.cos(np.deg2rad(turn_deg)), np.sin(np.deg2rad(turn_deg))
+    xy = np.stack([u.ravel(), v.ravel()], axis=1) @ np.array([[c, s], [-s, c]])
+    z = np.full(len(xy), BOX.floor_z + top)
+    return np.column_stack([xy[:, 0] + x, xy[:, 1] + y, z])
+
+
+def test_clearance_names_flat_parts_too_thin_or_too_wide_for_the_hand() -> None:
+    """Seen from above: an 8 mm plate is too thin, a 15 mm plate 16 cm across is wider than the
+    hand opens, the same plate 9 cm across is neither (the hand closes around it), nor is a
+    part standing 3 cm high however wide. Their grasps are skipped with those reasons, and
+    the episode's stop rule holds only while every affordance is such a part and no seen
+    segment is without one."""
+    thin = _slab(0.55, -0.15, 0.12, 0.20, 0.008)
+    wide = _slab(0.70, 0.10, 0.16, 0.25, 0.015)
+    narrow = _slab(0.55, 0.15, 0.09, 0.20, 0.015)
+    tall = _slab(0.70, -0.12, 0.16, 0.25, 0.03)
+    seg = segmentation_of(thin, wide, narrow, tall)
+    context = SelectionContext(BOX, FailureMemory(), seg)
+    flat = ClearanceAware().flat_parts(context)
+    assert set(flat) == {0, 1}
+    assert flat[0].startswith(FLAT_PART + " too thin")
+    assert flat[1].startswith(FLAT_PART + " wider than the hand opens (16 cm across")
+    on = [grasp(float(p[:, 0].mean()), float(p[:, 1].mean()), BOX.floor_z + 0.025, segment=k)
+          for k, p in enumerate((thin, wide, narrow, tall))]  # fmt: skip
+    why = dict((id(a), w) for a, w in ClearanceAware().skipped(on, context))
+    assert why[id(on[0])].startswith(FLAT_PART) and why[id(on[1])].startswith(FLAT_PART)
+    assert id(on[2]) not in why and id(on[3]) not in why
+    assert ClearanceAware().select(on[:2], context) is None
+    # Only flat parts, and nothing seen without an affordance: the episode may stop.
+    two = SelectionContext(BOX, FailureMemory(), segmentation_of(thin, wide))
+    pairs = ClearanceAware().skipped(on[:2], two)
+    assert only_flat_parts(on[:2], pairs, two.segmentation, min_points=20)
+    # A third segment the extractors found no grasp on: not known to be flat.
+    three = SelectionContext(BOX, FailureMemory(), segmentation_of(thin, wide, tall))
+    pairs = ClearanceAware().skipped(on[:2], three)
+    assert not only_flat_parts(on[:2], pairs, three.segmentation, min_points=20)
+    # A grasp on a part the hand can take: not only flat parts.
+    mixed = SelectionContext(BOX, FailureMemory(), segmentation_of(thin, wide, narrow))
+    pairs = ClearanceAware().skipped(on[:3], mixed)
+    assert not only_flat_parts(on[:3], pairs, mixed.segmentation, min_points=20)
 
 
 def test_clearance_wants_narrow_grasps_higher() -> None:

@@ -20,7 +20,7 @@ from PIL import Image
 from affordgrasp.affordances import GraspAffordance, PullAffordance, PullConfig, pull_affordances
 from affordgrasp.errors import InputError
 from affordgrasp.execution._stance import DEFAULT_STANCES, Stance
-from affordgrasp.experiments._left import what_is_left
+from affordgrasp.experiments._left import ONLY_FLAT_PARTS, only_flat_parts, what_is_left
 from affordgrasp.experiments._referee import judge
 from affordgrasp.experiments._results import EpisodeResult, GraspRecord
 from affordgrasp.geometry import BoxSpec
@@ -439,6 +439,12 @@ def run_episode(
                     on_grasp(record)
                 continue
         if chosen is None or chosen.labels is None or chosen.labels.arm is None:
+            skipped = getattr(selection, "skipped", None)
+            if skipped is not None and only_flat_parts(
+                labelled, skipped(labelled, context), seg, cfg.pipeline.extractor.min_points
+            ):
+                canceled = ONLY_FLAT_PARTS  # no pull makes a flat part graspable
+                break
             plan = None
             if seg is not None and len(pulls) < cfg.max_pulls:
                 plan = _next_pull(seg, cell.source_box, kinematics, robot, pulls, cfg.pull)

@@ -56,7 +56,8 @@ class EpisodeResult:
     """One episode of the paper's protocol: clear a box of its objects.
 
     Attributes mirror RESULT.json; ``canceled`` is None when the box was cleared, else why the
-    episode stopped (10 failed grasps, 10 min of simulated time, no reachable affordance).
+    episode stopped (10 failed grasps, 10 min of simulated time, no reachable affordance, or
+    only flat parts beyond the hand left: ``ONLY_FLAT_PARTS``).
     ``pulls`` lists the objects pulled away from a wall (beyond the paper; not grasp executions).
     ``left``: when objects remain, each segment of the robot's last look with the refusals of
     its grasp candidates (``what_is_left``); ``pull_note`` says why no pull followed when the

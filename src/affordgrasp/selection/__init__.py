@@ -3,6 +3,7 @@ memory of failed grasps."""
 
 from affordgrasp.selection._memory import FailedGrasp, FailureMemory
 from affordgrasp.selection._policies import (
+    FLAT_PART,
     ClearanceAware,
     HighestFirst,
     SelectionContext,
@@ -14,6 +15,7 @@ from affordgrasp.selection._policies import (
 )
 
 __all__ = [
+    "FLAT_PART",
     "ClearanceAware",
     "FailedGrasp",
     "FailureMemory",

@@ -8,11 +8,23 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from affordgrasp.affordances import GraspAffordance
+from affordgrasp.affordances import ExtractorConfig, GraspAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
 from affordgrasp.perception import Segmentation
 from affordgrasp.selection._memory import FailureMemory, nearest_failure_distance
+
+FLAT_PART = "flat part"  # how the reasons for skipping a flat part beyond the hand begin
+_WHOLE = ExtractorConfig()
+
+
+def narrower_extent(xy: NDArray[np.float32]) -> float:
+    """The extent of planar points across their principal axis (2nd to 98th percentile), m."""
+    centred = np.asarray(xy, dtype=np.float64) - np.mean(xy, axis=0)
+    _, vecs = np.linalg.eigh(centred.T @ centred)
+    across = centred @ vecs[:, 0]  # the eigenvector of the smallest eigenvalue
+    lo, hi = np.percentile(across, [2, 98])
+    return float(hi - lo)
 
 
 @dataclass
@@ -176,6 +188,15 @@ class ClearanceAware:
             too thin for the hand: nothing gets under a rigid plate thinner than about 1 cm
             lying on a floor, so its grasps are skipped and the part is reported as left for
             that reason, m.
+        flat_height: A segment all of whose seen surface lies lower than this over the floor
+            (the 95th percentile of its points' heights) is flat, m.
+        max_whole_width: A flat segment wider than this across in every horizontal direction
+            (its narrower extent, 2nd to 98th percentile, in the horizontal plane) is a flat
+            part wider than the hand opens: the hand cannot close around all of it, and a
+            flat part's edge alone is not held however thick the part is (the floating hand's
+            trials are in docs/results.md). Its grasps are skipped and it is reported as left
+            for that reason, m. The default is the extractors' widest whole-object grasp
+            (``max_opening`` less ``clearance``).
         off_centre_cost: Cost of a grasp at an end of its object rather than in the middle,
             scaled by :meth:`off_centre` (0 in the middle, 1 at an end): held off its middle, a
             long object's weight turns it about the closing axis and out of the fingers (the
@@ -207,6 +228,8 @@ class ClearanceAware:
     wide_grasps: tuple[tuple[float, float], ...] = ((0.085, 0.007),)
     narrow_grasps: tuple[float, float] = (0.025, 0.026)
     min_part_height: float = 0.010
+    flat_height: float = 0.022
+    max_whole_width: float = _WHOLE.max_opening - _WHOLE.clearance
     off_centre_cost: float = 2.0
     low_off_centre_cost: float = 6.0
     low_height: float = 0.04
@@ -224,7 +247,13 @@ class ClearanceAware:
                 f"got {self.max_object_failures!r}"
             )
         costs = ("off_centre_cost", "low_off_centre_cost")
-        for name in ("min_grasp_height", "min_part_height", "low_height", *costs):
+        lengths = (
+            "min_grasp_height",
+            "min_part_height",
+            "flat_height",
+            "max_whole_width",
+        )
+        for name in (*lengths, "low_height", *costs):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 unit = "" if name in costs else " m"
@@ -362,15 +391,30 @@ class ClearanceAware:
         c -= 2.0 * float(a.position[2] - context.box.floor_z)  # tie-break: higher is better
         return c
 
-    def part_heights(self, context: SelectionContext) -> dict[int, float]:
-        """Each seen segment's median height over the box floor, m."""
+    def flat_parts(self, context: SelectionContext) -> dict[int, str]:
+        """The seen segments that are flat parts beyond this hand, each with why (a text that
+        starts with :data:`FLAT_PART`): too thin (``min_part_height``), or flat and wider than
+        the hand opens (``flat_height``, ``max_whole_width``)."""
         seg = context.segmentation
         if seg is None or not len(seg.cloud):
             return {}
-        z = seg.cloud.points[:, 2] - context.box.floor_z
-        return {
-            int(k): float(np.median(z[seg.labels == k])) for k in np.unique(seg.labels) if k >= 0
-        }
+        out = {}
+        for k, idx in enumerate(seg.segment_indices()):
+            if len(idx) < 3:
+                continue
+            pts = seg.cloud.points[idx]
+            z = pts[:, 2] - context.box.floor_z
+            middle, top = float(np.median(z)), float(np.percentile(z, 95))
+            if middle < self.min_part_height:
+                out[k] = f"{FLAT_PART} too thin for the hand (seen {middle * 1000:.0f} mm up)"
+            elif top < self.flat_height:
+                across = narrower_extent(pts[:, :2])
+                if across > self.max_whole_width:
+                    out[k] = (
+                        f"{FLAT_PART} wider than the hand opens ({across * 100:.0f} cm across, "
+                        f"seen {top * 1000:.0f} mm up)"
+                    )
+        return out
 
     def skipped(
         self,
@@ -380,17 +424,18 @@ class ClearanceAware:
         failed: Sequence[set[int]] | None = None,
     ) -> list[tuple[GraspAffordance, str]]:
         """The affordances :meth:`rank` leaves out, each with why: a flat part too thin
-        for the hand, a recent failed spot unchanged since, too low for the fingers, an object
-        that has resisted ``max_object_failures`` grasps, or the open fingertips landing on an
-        object that has resisted before."""
+        for the hand or wider than it opens (:meth:`flat_parts`), a recent failed spot
+        unchanged since, too low for the fingers, an object that has resisted
+        ``max_object_failures`` grasps, or the open fingertips landing on an object that has
+        resisted before."""
         seen = None if context.segmentation is None else context.segmentation.cloud.points
         blocking = context.memory.recent(self.recent_failures, unchanged_in=seen)  # once a look
-        heights = self.part_heights(context)
+        flat = self.flat_parts(context)
         why: list[str | None] = []
         for a in affordances:
-            top = max((heights[k] for k in a.segments if k in heights), default=None)
-            if top is not None and top < self.min_part_height:
-                why.append(f"flat part too thin for the hand (seen {top * 1000:.0f} mm up)")
+            beyond = [flat.get(k) for k in a.segments]
+            if beyond and all(beyond):  # every part of the grasp is a flat part beyond the hand
+                why.append(beyond[0])
             elif nearest_failure_distance(a.position, blocking) < self.failure_radius:
                 why.append("at a recent failed spot that has not changed")
             elif not self.high_enough(a, context.box.floor_z):
