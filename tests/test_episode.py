@@ -164,6 +164,22 @@ def test_a_cable_canal_lying_open_side_up_is_lifted_by_a_grasp_around_all_of_it(
     assert len(placed["affordance"]["parts"]) >= 2
 
 
+def test_an_episode_watched_in_colour_decides_as_one_nobody_watches(easy_object: str) -> None:
+    """With ``on_look`` each look carries the camera's colour image; without, the robot draws
+    no colour (perception measures depth only), and the episode grasps exactly the same."""
+    images: list[object] = []
+    config = EpisodeConfig(n_objects=2)
+    watched = run_episode(
+        seed=5, objects=[easy_object], config=config, on_look=lambda look: images.append(look.rgb)
+    )
+    unwatched = run_episode(seed=5, objects=[easy_object], config=config)
+    assert images and all(image is not None for image in images)
+    assert watched.grasp_executions >= 1
+    assert [g.to_dict() for g in watched.grasps] == [g.to_dict() for g in unwatched.grasps]
+    assert watched.sim_time_s == unwatched.sim_time_s
+    assert watched.objects == unwatched.objects
+
+
 def test_an_emptied_box_leaves_nothing_to_explain(tmp_path: Path, easy_object: str) -> None:
     """When the referee finds the box empty, ``left`` is empty."""
     result = run_episode(seed=3, objects=[easy_object], config=EpisodeConfig(n_objects=1))

@@ -114,3 +114,16 @@ def test_capture_gives_a_camera_frame_cloud_that_sees_the_source_box(robot: SimR
     over_floor = box.wall_distance(points) > 0.01
     floor = over_floor & (np.abs(points[:, 2] - box.floor_z) < 0.01)
     assert floor.sum() > 5000, "the head camera should see the empty box's floor"
+
+
+def test_a_robot_without_colour_sees_the_same_points_with_no_image(cell: Cell) -> None:
+    """``colour=False``: a frame carries no colour image and no point colours, and the same
+    points, with the same camera noise, as a robot that draws colour."""
+    frames = []
+    for colour in (True, False):
+        armar.set_home(cell.model, cell.data, layout=armar.ArmarLayout(prefix=ROBOT_PREFIX))
+        frames.append(SimRobot(cell, camera_noise_seed=3, colour=colour).capture())
+    with_colour, without = frames
+    assert with_colour.rgb is not None and with_colour.cloud_camera.colors is not None
+    assert without.rgb is None and without.cloud_camera.colors is None
+    np.testing.assert_array_equal(without.cloud_camera.points, with_colour.cloud_camera.points)

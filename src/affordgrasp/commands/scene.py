@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
 
     with RGBDCamera(cell.model, cell.camera) as camera:
         rgb, depth = camera.render(cell.data)
+        assert rgb is not None  # a camera with colour (the default)
         seg = camera.render_segmentation(cell.data)
         frames = camera.capture_many(cell.data, args.frames, rng)
         intrinsics = camera.intrinsics

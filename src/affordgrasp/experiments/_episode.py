@@ -337,7 +337,8 @@ def run_episode(
     )
     if on_start is not None:
         on_start(cell)
-    robot = SimRobot(cell, camera_noise_seed=seed)
+    # The colour image only for whoever watches the looks: the robot decides from depth.
+    robot = SimRobot(cell, camera_noise_seed=seed, colour=on_look is not None)
     kinematics = ArmKinematics({"source": cell.source_box, "target": cell.target_box})
     executor = GraspExecutor(robot, kinematics)
     boxes = {"source": cell.source_box, "target": cell.target_box}

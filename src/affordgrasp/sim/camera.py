@@ -90,14 +90,14 @@ class RGBDFrame:
     """One RGB-D image pair from the head camera.
 
     Attributes:
-        rgb: (H, W, 3) uint8.
+        rgb: (H, W, 3) uint8, or None from a camera that draws no colour (``colour``).
         depth: (H, W) float32, m along the optical axis; 0 = no return.
         intrinsics: Pinhole model, OpenCV convention, pixels.
         T_robot_camera: Camera frame (OpenCV axes) to robot frame.
         time: Simulated time of the capture, s.
     """
 
-    rgb: NDArray[np.uint8]
+    rgb: NDArray[np.uint8] | None
     depth: NDArray[np.float32]
     intrinsics: CameraIntrinsics
     T_robot_camera: SE3
@@ -105,7 +105,7 @@ class RGBDFrame:
     meta: dict[str, object] = field(default_factory=dict)
 
     def to_point_cloud(self, *, frame: str = "camera") -> PointCloud:
-        """Every pixel with a return as a point, with its colour and (u, v) pixel.
+        """Every pixel with a return as a point, with its colour (when drawn) and (u, v) pixel.
 
         Args:
             frame: "camera" (OpenCV axes, as the sensor gives it) or "robot".
@@ -120,7 +120,7 @@ class RGBDFrame:
             points = self.T_robot_camera.apply(points)
         return PointCloud(
             points.astype(np.float32),
-            colors=self.rgb[v, u],
+            colors=None if self.rgb is None else self.rgb[v, u],
             pixels=np.stack([u, v], axis=1).astype(np.int32),
             frame=frame,
             meta={"time": self.time},
@@ -185,6 +185,10 @@ class RGBDCamera:
             software GL of these machines the shadow pass makes a colour image 3x slower (200
             against 60 ms at 640 x 480), and depth, all that perception measures, is the same
             either way. ``render_overview`` keeps them for pictures.
+        colour: Draw the colour image. Perception measures depth only, and the colour pass
+            takes about 70% of a frame's rendering on the software GL of these machines (67
+            against 27 ms at 640 x 480); a camera whose colour nobody looks at may skip it,
+            and its frames carry ``rgb`` None.
 
     A scene that has not moved since the last render (no body moved by more than ``STILL``,
     0.1 mm, nor turned by more than about 0.2 mrad: far below a pixel's footprint and the depth
@@ -204,9 +208,11 @@ class RGBDCamera:
         noise: DepthNoise | None = None,
         depth_range: tuple[float, float] = (0.35, 4.5),
         shadows: bool = False,
+        colour: bool = True,
     ) -> None:
         self.model = model
         self.shadows = bool(shadows)
+        self.colour = bool(colour)
         self.camera = camera
         self._cid = _camera_id(model, camera)
         if np.any(model.cam_sensorsize[self._cid] > 0):
@@ -220,14 +226,17 @@ class RGBDCamera:
         self.depth_range = (float(near), float(far))
         self.intrinsics = intrinsics_from_fovy(float(model.cam_fovy[self._cid]), width, height)
         self._renderer = _renderer(model, height, width, "raise visual.global offwidth/offheight")
-        self._last: tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float32]] | None = None
+        self._last: (
+            tuple[NDArray[np.float64], NDArray[np.uint8] | None, NDArray[np.float32]] | None
+        ) = None
 
     def T_robot_camera(self, data: mujoco.MjData) -> SE3:
         """Camera frame (OpenCV axes) to robot frame, from the camera's pose in ``data``."""
         return T_robot_camera(self.model, data, self.camera)
 
-    def render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
-        """Clean colour (H, W, 3) uint8 and depth (H, W) float32, m, 0 outside ``depth_range``."""
+    def render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8] | None, NDArray[np.float32]]:
+        """Clean colour (H, W, 3) uint8 (None without ``colour``) and depth (H, W) float32, m,
+        0 outside ``depth_range``."""
         state = np.concatenate([data.xpos.ravel(), data.xquat.ravel()])
         last = self._last
         if (
@@ -235,15 +244,17 @@ class RGBDCamera:
             and last[0].shape == state.shape
             and float(np.max(np.abs(last[0] - state), initial=0.0)) <= self.STILL
         ):
-            return last[1].copy(), last[2].copy()
+            return (None if last[1] is None else last[1].copy()), last[2].copy()
         rgb, depth = self._render(data)
-        self._last = (state, rgb.copy(), depth.copy())
+        self._last = (state, None if rgb is None else rgb.copy(), depth.copy())
         return rgb, depth
 
-    def _render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+    def _render(self, data: mujoco.MjData) -> tuple[NDArray[np.uint8] | None, NDArray[np.float32]]:
         r = self._renderer
-        self._update_scene(data)
-        rgb = np.array(r.render(), dtype=np.uint8)
+        rgb = None
+        if self.colour:
+            self._update_scene(data)
+            rgb = np.array(r.render(), dtype=np.uint8)
         r.enable_depth_rendering()
         try:
             self._update_scene(data)

@@ -63,6 +63,9 @@ class SimRobot:
         control_dt: Length of one control tick, s (a multiple of the physics timestep).
         camera_noise: Depth noise model; default :class:`~affordgrasp.sim.camera.DepthNoise`.
         base_limits: The platform's speed and acceleration limits.
+        colour: Draw the head camera's colour image. Off, frames carry ``rgb`` None and the
+            cloud no colours, and a frame renders in about 40% of the time: for a robot whose
+            camera images nobody looks at (perception measures depth only).
     """
 
     arms: tuple[Arm, ...] = ARMS
@@ -75,6 +78,7 @@ class SimRobot:
         control_dt: float = 0.01,
         camera_noise: DepthNoise | None = None,
         base_limits: armar.BaseLimits = armar.DEFAULT_BASE_LIMITS,
+        colour: bool = True,
     ) -> None:
         if not cell.config.robot:
             raise InputError(
@@ -112,6 +116,7 @@ class SimRobot:
             )
         self._rng = np.random.default_rng(camera_noise_seed)
         self._noise = camera_noise
+        self._colour = bool(colour)
         self._camera: RGBDCamera | None = None
         self._callbacks: list[TickCallback] = []
         self.mobile_base = bool(cell.config.mobile_base)
@@ -196,7 +201,9 @@ class SimRobot:
         """One noisy head-camera frame as the simulator renders it (depth image and colour),
         with the camera pose the robot's own kinematics give (``camera_pose``)."""
         if self._camera is None:
-            self._camera = RGBDCamera(self.model, self.cell.camera, noise=self._noise)
+            self._camera = RGBDCamera(
+                self.model, self.cell.camera, noise=self._noise, colour=self._colour
+            )
         frame = self._camera.capture(self.data, self._rng)
         return dataclasses.replace(frame, T_robot_camera=self.camera_pose())
 
@@ -214,7 +221,7 @@ class SimRobot:
             cloud_camera=frame.to_point_cloud(frame="camera"),
             T_robot_camera=frame.T_robot_camera,
             intrinsics=frame.intrinsics,
-            rgb=Image.fromarray(frame.rgb),
+            rgb=None if frame.rgb is None else Image.fromarray(frame.rgb),
             stamp=frame.time,
         )
 
