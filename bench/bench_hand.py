@@ -401,7 +401,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rest = total - len(rows)
         print(
             f"the other {rest} of {total} objects ({rest / total:.0%}) are the most one-hand "
-            "grasps can clear, unless a thin plate is first pushed onto another object by chance"
+            "grasps can clear, unless such a plate is first pushed onto another object by chance"
         )
     print(f"wall time {time.perf_counter() - t0:.0f} s")
     return 0
