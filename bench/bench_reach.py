@@ -12,7 +12,10 @@ Two grids of the cell's box are measured in one run:
 - the inner grid the project measured first: 5 x 7 points stopping about 8 cm short of the walls.
 
 Each is printed as a map per closing direction, with its feasible fractions and the most common
-reasons for refusal (the first hit of the arm tried last), then the dev scenes' smaller box.
+reasons for refusal (the first hit of the arm tried last), then the dev scenes' smaller box. A
+feasible grasp whose open hand passes within ``ROOM`` (2 mm) of a box on its way down is marked
+``~``: in the cell, the hand and a wall push from 1.5 mm (their contact margins added), so such
+a grasp meets the wall; each map says how many of its points keep that room.
 
     python bench/bench_reach.py [--height M] [--wall M] [--nx N] [--ny N]
 """
@@ -30,13 +33,14 @@ import numpy as np
 
 import affordgrasp  # noqa: F401  (chooses headless OpenGL before MuJoCo is imported)
 from affordgrasp.execution import ArmKinematics
-from affordgrasp.execution._feasibility import plan_grasp
+from affordgrasp.execution._feasibility import plan_grasp, sweep_top
 from affordgrasp.execution._variants import DEFAULT_YAWS_DEG
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.sim.cell import DEFAULT_SOURCE_BOX, DEFAULT_TARGET_BOX
 
 DEV_SCENES_BOX = BoxSpec(center=(0.62, 0.0, 0.91), size=(0.40, 0.56, 0.22))
 TARGET_POINTS = 0.95
+ROOM = 0.002  # m: the hand's way down nearer a box than this is marked tight ("~")
 YAWS = (0, 90)
 
 
@@ -67,21 +71,24 @@ class Grid:
 @dataclass
 class ReachMap:
     grid: Grid
-    cells: dict[tuple[int, int, int], str | None]  # (i, j, yaw) -> "r-15*" (arm, tilt, turned)
+    # (i, j, yaw) -> "r-15*~": arm, tilt, turned about the vertical, tight (within ROOM)
+    cells: dict[tuple[int, int, int], str | None]
     reasons: Counter[str]
     seconds: float
 
     def grasps(self) -> tuple[int, int]:
         return sum(v is not None for v in self.cells.values()), len(self.cells)
 
-    def points(self) -> tuple[int, int]:
+    def points(self, *, roomy: bool = False) -> tuple[int, int]:
+        """Points feasible for at least one closing direction (with ``roomy``, by a grasp
+        whose hand keeps ``ROOM`` from the boxes), and all points."""
         nx, ny = len(self.grid.xs), len(self.grid.ys)
-        ok = sum(
-            any(self.cells[(i, j, y)] is not None for y in YAWS)
-            for i in range(nx)
-            for j in range(ny)
-        )
-        return ok, nx * ny
+
+        def ok(c: str | None) -> bool:
+            return c is not None and not (roomy and c.endswith("~"))
+
+        n = sum(any(ok(self.cells[(i, j, y)]) for y in YAWS) for i in range(nx) for j in range(ny))
+        return n, nx * ny
 
 
 def _short(reason: str | None) -> str:
@@ -112,7 +119,11 @@ def reach_map(box: BoxSpec, grid: Grid, height: float, *, turns: bool = True) ->
             )
             if plan.feasible:
                 turned = "*" if plan.yaw_deg else ""
-                cells[(i, j, yaw)] = f"{arm[0]}{plan.tilt_deg:+3.0f}{turned}"
+                top_z = sweep_top(kin, plan.T_robot_tcp_prepose)
+                tight = kin.hand_sweep_collisions(
+                    arm, plan.T_robot_tcp_grasp, top_z=top_z, clearance=ROOM
+                )
+                cells[(i, j, yaw)] = f"{arm[0]}{plan.tilt_deg:+3.0f}{turned}{'~' if tight else ''}"
                 break
             why = plan.reason
         if cells[(i, j, yaw)] is None:
@@ -123,14 +134,17 @@ def reach_map(box: BoxSpec, grid: Grid, height: float, *, turns: bool = True) ->
 def _print_map(m: ReachMap) -> None:
     ok, n = m.grasps()
     pts, npts = m.points()
+    roomy, _ = m.points(roomy=True)
     print(f"  {m.grid.label}: {pts}/{npts} points feasible for at least one closing direction "
-          f"({pts / npts:.0%}); {ok}/{n} grasps ({ok / n:.0%}); {m.seconds:.0f} s")  # fmt: skip
+          f"({pts / npts:.0%}), {roomy} of them with {ROOM * 1000:.0f} mm of room; "
+          f"{ok}/{n} grasps ({ok / n:.0%}); {m.seconds:.0f} s")  # fmt: skip
     for yaw in YAWS:
         print(f"    closing along the box's {'x' if yaw == 0 else 'y'} (far side at the top; "
-              "r/l = arm, the tilt in °, * turned about the vertical; . = no arm)")  # fmt: skip
+              "r/l = arm, the tilt in °, * turned about the vertical, ~ within "
+              f"{ROOM * 1000:.0f} mm of a box; . = no arm)")  # fmt: skip
         for i in reversed(range(len(m.grid.xs))):
             row = (m.cells[(i, j, yaw)] or "  . " for j in range(len(m.grid.ys)))
-            print("      " + " ".join(f"{c:>6}" for c in row))
+            print("      " + " ".join(f"{c:>7}" for c in row))
     if m.reasons:
         top = ", ".join(f"{r} {c}" for r, c in m.reasons.most_common(4))
         print(f"    refusals, most common first: {top}")
@@ -164,8 +178,10 @@ def main(argv: list[str] | None = None) -> int:
     pts, npts = target.points()
     verdict = "PASS" if pts / npts >= TARGET_POINTS else "FAIL"
     before, _ = square.points()
+    roomy, _ = target.points(roomy=True)
     print(f"\ntarget: {verdict}  points feasible on the target grid >= {TARGET_POINTS:.0%}: "
-          f"{pts / npts:.0%} ({pts}/{npts}); without turns about the vertical "
+          f"{pts / npts:.0%} ({pts}/{npts}); with {ROOM * 1000:.0f} mm of room "
+          f"{roomy / npts:.0%} ({roomy}/{npts}); without turns about the vertical "
           f"{before / npts:.0%} ({before}/{npts})")  # fmt: skip
     return 0
 

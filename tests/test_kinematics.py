@@ -399,6 +399,29 @@ def test_a_hand_straddling_a_wall_is_caught_at_its_pose_and_on_its_way_down(
     assert kin.hand_sweep_collisions("left", clear, top_z=1.08) is None
 
 
+def test_a_hand_that_just_clears_a_wall_is_caught_with_a_clearance(kin: ArmKinematics) -> None:
+    """A top-down hand moved towards the right wall, 0.5 mm at a time, to the last pose where
+    it touches nothing: there it passes within 2 mm of the wall, which a 2 mm clearance names
+    at the pose and on the way down; in the middle of the box the clearance finds nothing."""
+    box = DEFAULT_SOURCE_BOX
+    right_y = box.center[1] - box.size[1] / 2
+    z = box.floor_z + 0.05
+    last = None
+    for y in np.arange(box.center[1], right_y, -0.0005):
+        T = _top_down((box.center[0], float(y), z), 90.0)
+        if kin.hand_collisions("right", T):
+            break
+        last = T
+    assert last is not None and last.translation[1] < box.center[1] - 0.1
+    hits = kin.hand_collisions("right", last, clearance=0.002)
+    assert hits and all("wall_right" in c.geom2 and 0 <= c.distance < 0.002 for c in hits)
+    swept = kin.hand_sweep_collisions("right", last, top_z=box.top_z + 0.1, clearance=0.002)
+    assert swept is not None and any("wall_right" in c.geom2 for c in swept[1])
+    assert kin.hand_sweep_collisions("right", last, top_z=box.top_z + 0.1) is None
+    middle = _top_down((box.center[0], box.center[1], z), 90.0)
+    assert kin.hand_collisions("right", middle, clearance=0.002) == ()
+
+
 @pytest.mark.parametrize("axis", [(1.0, 0.0, 0.0), (0.965, -0.061, 0.255), (1.0, 0.0, -0.3)])
 def test_mujoco_finds_a_capsule_whose_axis_crosses_a_thin_box(axis: tuple[float, ...]) -> None:
     """The collider the self-model and the cell rely on: a finger (capsule) through a 1 cm wall,

@@ -70,9 +70,11 @@ def collisions(
     return _contacts(model, mine, tolerance, clearance)
 
 
-def hand_collisions(model: SelfModel, arm: Arm, T_robot_tcp: SE3) -> tuple[Contact, ...]:
-    """Contacts of ``arm``'s ghost hand at ``T_robot_tcp`` with the known boxes and tables;
-    see ``ArmKinematics.hand_collisions``."""
+def hand_collisions(
+    model: SelfModel, arm: Arm, T_robot_tcp: SE3, *, clearance: float = 0.0
+) -> tuple[Contact, ...]:
+    """Contacts of ``arm``'s ghost hand at ``T_robot_tcp`` with the known boxes and tables,
+    or nearer than ``clearance``, m; see ``ArmKinematics.hand_collisions``."""
     arm = check_arm(arm)
     cm = model.collision
     m, d = cm.model, cm.data
@@ -82,22 +84,29 @@ def hand_collisions(model: SelfModel, arm: Arm, T_robot_tcp: SE3) -> tuple[Conta
     try:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
-        return _contacts(model, cm.ghost[arm])
+        return _contacts(model, cm.ghost[arm], clearance=clearance)
     finally:
         cm.park_ghosts()
 
 
 def hand_sweep_collisions(
-    model: SelfModel, arm: Arm, T_robot_tcp: SE3, *, top_z: float, step: float = 0.01
+    model: SelfModel,
+    arm: Arm,
+    T_robot_tcp: SE3,
+    *,
+    top_z: float,
+    step: float = 0.01,
+    clearance: float = 0.0,
 ) -> tuple[float, tuple[Contact, ...]] | None:
     """The first hit of the open hand moved down from TCP height ``top_z``, m, to
-    ``T_robot_tcp``, every ``step`` m; see ``ArmKinematics.hand_sweep_collisions``."""
+    ``T_robot_tcp``, every ``step`` m (or its first pass nearer than ``clearance``); see
+    ``ArmKinematics.hand_sweep_collisions``."""
     R = T_robot_tcp.rotation()
     p = T_robot_tcp.translation
     span = max(float(top_z - p[2]), 0.0)
     for h in np.append(np.arange(0.0, span, step), span):
         T = SE3.from_rotation_and_translation(R, p + np.array([0.0, 0.0, h]))
-        hits = hand_collisions(model, arm, T)
+        hits = hand_collisions(model, arm, T, clearance=clearance)
         if hits:
             return float(h), hits
     return None

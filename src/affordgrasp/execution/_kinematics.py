@@ -269,23 +269,33 @@ class ArmKinematics:
             clearance=clearance,
         )
 
-    def hand_collisions(self, arm: Arm, T_robot_tcp: SE3) -> tuple[Contact, ...]:
+    def hand_collisions(
+        self, arm: Arm, T_robot_tcp: SE3, *, clearance: float = 0.0
+    ) -> tuple[Contact, ...]:
         """Contacts of ``arm``'s open hand and last wrist link, put at ``T_robot_tcp``, with the
-        known boxes and tables; needs no IK (these parts are rigid in the TCP frame).
+        known boxes and tables (or nearer to them than ``clearance``, m, at most
+        ``MAX_EXTRA_CLEARANCE``); needs no IK (these parts are rigid in the TCP frame).
 
         Any pose with contacts here collides whatever the arm's joints: a cheap first test.
         """
-        return _collision.hand_collisions(self._model, arm, T_robot_tcp)
+        return _collision.hand_collisions(self._model, arm, T_robot_tcp, clearance=clearance)
 
     def hand_sweep_collisions(
-        self, arm: Arm, T_robot_tcp: SE3, *, top_z: float, step: float = 0.01
+        self,
+        arm: Arm,
+        T_robot_tcp: SE3,
+        *,
+        top_z: float,
+        step: float = 0.01,
+        clearance: float = 0.0,
     ) -> tuple[float, tuple[Contact, ...]] | None:
         """(height above ``T_robot_tcp``, contacts) where ``arm``'s open hand, moved straight
-        down from TCP height ``top_z`` to ``T_robot_tcp``, first meets a known box or table;
-        None when the way down is clear. Endpoints alone miss a hand that straddles a wall.
+        down from TCP height ``top_z`` to ``T_robot_tcp``, first meets a known box or table
+        (or comes nearer than ``clearance``, m); None when the way down is clear. Endpoints
+        alone miss a hand that straddles a wall.
         """
         return _collision.hand_sweep_collisions(
-            self._model, arm, T_robot_tcp, top_z=top_z, step=step
+            self._model, arm, T_robot_tcp, top_z=top_z, step=step, clearance=clearance
         )
 
     def in_collision(self, arm: Arm, q: ArrayLike, *, q_other: ArrayLike | None = None) -> bool:
