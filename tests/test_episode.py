@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 import trimesh
@@ -95,18 +96,24 @@ def test_the_referee_counts_only_objects_that_reach_the_target_box() -> None:
     assert judge(before, still, robot_reason=None).reason == "slipped"
 
 
+def _run_with_a_plate(tmp_path: Path, size: tuple[float, float, float]) -> dict[str, Any]:
+    """RESULT.json of ``affordgrasp run`` (seed 2) with one box-shaped plate of ``size``, m."""
+    plate = tmp_path / "plate.stl"
+    trimesh.creation.box(size).export(plate)
+    out = tmp_path / "result.json"
+    code = main(["run", "--seed", "2", "--objects", str(plate), "--n-objects", "1",
+                 "--out", str(out)])  # fmt: skip
+    assert code == 0
+    doc: dict[str, Any] = json.loads(out.read_text())
+    return doc
+
+
 def test_a_plate_too_thin_for_the_hand_is_left_with_that_reason(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """An 8 mm plate lying flat: the robot sees it, spends no grasp on it, and RESULT.json's
     ``left`` names the segment as a flat part too thin for the hand; the run prints it."""
-    plate = tmp_path / "plate.stl"
-    trimesh.creation.box([0.25, 0.12, 0.008]).export(plate)
-    out = tmp_path / "result.json"
-    code = main(["run", "--seed", "2", "--objects", str(plate), "--n-objects", "1",
-                 "--out", str(out)])  # fmt: skip
-    assert code == 0
-    doc = json.loads(out.read_text())
+    doc = _run_with_a_plate(tmp_path, (0.25, 0.12, 0.008))
     assert doc["objects_cleared"] == 0 and doc["grasp_executions"] == 0
     assert doc["canceled"] == ONLY_FLAT_PARTS
     assert doc["pulls"] == []
@@ -122,13 +129,7 @@ def test_a_thick_plate_wider_than_the_hand_opens_is_left_with_that_reason(tmp_pa
     """A 15 mm plate 25 x 16 cm lying flat: thick enough, but too wide to close around and
     held by no edge grasp. The robot spends no grasp and no pull on it and stops, naming it a
     flat part wider than the hand opens."""
-    plate = tmp_path / "plate.stl"
-    trimesh.creation.box([0.25, 0.16, 0.015]).export(plate)
-    out = tmp_path / "result.json"
-    code = main(["run", "--seed", "2", "--objects", str(plate), "--n-objects", "1",
-                 "--out", str(out)])  # fmt: skip
-    assert code == 0
-    doc = json.loads(out.read_text())
+    doc = _run_with_a_plate(tmp_path, (0.25, 0.16, 0.015))
     assert doc["grasp_executions"] == 0 and doc["pulls"] == []
     assert doc["canceled"] == ONLY_FLAT_PARTS
     biggest = doc["left"][0]

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from affordgrasp.affordances import ExtractorConfig, GraspAffordance
+from affordgrasp.affordances import ExtractorConfig, GraspAffordance, pca
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
 from affordgrasp.perception import Segmentation
@@ -16,15 +16,6 @@ from affordgrasp.selection._memory import FailureMemory, nearest_failure_distanc
 
 FLAT_PART = "flat part"  # how the reasons for skipping a flat part beyond the hand begin
 _WHOLE = ExtractorConfig()
-
-
-def narrower_extent(xy: NDArray[np.float32]) -> float:
-    """The extent of planar points across their principal axis (2nd to 98th percentile), m."""
-    centred = np.asarray(xy, dtype=np.float64) - np.mean(xy, axis=0)
-    _, vecs = np.linalg.eigh(centred.T @ centred)
-    across = centred @ vecs[:, 0]  # the eigenvector of the smallest eigenvalue
-    lo, hi = np.percentile(across, [2, 98])
-    return float(hi - lo)
 
 
 @dataclass
@@ -408,7 +399,12 @@ class ClearanceAware:
             if middle < self.min_part_height:
                 out[k] = f"{FLAT_PART} too thin for the hand (seen {middle * 1000:.0f} mm up)"
             elif top < self.flat_height:
-                across = narrower_extent(pts[:, :2])
+                # Its extent across its principal axis in the horizontal plane (2nd to 98th
+                # percentile): the narrower way the hand could close around it.
+                level = np.column_stack([pts[:, :2], np.zeros(len(pts))])
+                axes = pca(level)
+                lo, hi = np.percentile((level - axes.mean) @ axes.axes[:, 1], [2, 98])
+                across = float(hi - lo)
                 if across > self.max_whole_width:
                     out[k] = (
                         f"{FLAT_PART} wider than the hand opens ({across * 100:.0f} cm across, "

@@ -185,10 +185,9 @@ class RGBDCamera:
             software GL of these machines the shadow pass makes a colour image 3x slower (200
             against 60 ms at 640 x 480), and depth, all that perception measures, is the same
             either way. ``render_overview`` keeps them for pictures.
-        colour: Draw the colour image. Perception measures depth only, and the colour pass
-            takes about 70% of a frame's rendering on the software GL of these machines (67
-            against 27 ms at 640 x 480); a camera whose colour nobody looks at may skip it,
-            and its frames carry ``rgb`` None.
+        colour: Draw the colour image. Perception measures depth only, and on software GL
+            the colour pass takes most of a frame's rendering (docs/results.md); a camera
+            whose colour nobody looks at may skip it, and its frames carry ``rgb`` None.
 
     A scene that has not moved since the last render (no body moved by more than ``STILL``,
     0.1 mm, nor turned by more than about 0.2 mrad: far below a pixel's footprint and the depth

@@ -64,7 +64,7 @@ class SimRobot:
         camera_noise: Depth noise model; default :class:`~affordgrasp.sim.camera.DepthNoise`.
         base_limits: The platform's speed and acceleration limits.
         colour: Draw the head camera's colour image. Off, frames carry ``rgb`` None and the
-            cloud no colours, and a frame renders in about 40% of the time: for a robot whose
+            cloud no colours, and a frame renders in a fraction of the time: for a robot whose
             camera images nobody looks at (perception measures depth only).
     """
 
