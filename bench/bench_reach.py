@@ -15,7 +15,9 @@ Each is printed as a map per closing direction, with its feasible fractions and 
 reasons for refusal (the first hit of the arm tried last), then the dev scenes' smaller box. A
 feasible grasp whose open hand passes within ``ROOM`` (2 mm) of a box on its way down is marked
 ``~``: in the cell, the hand and a wall push from 1.5 mm (their contact margins added), so such
-a grasp meets the wall; each map says how many of its points keep that room.
+a grasp meets the wall; each map says how many of its points keep that room. The labels shift
+such a grasp a few millimetres away from the wall when that gives it room (``with_room``), so a
+``~`` is a grasp no shift up to ``MAX_SHIFT`` frees.
 
     python bench/bench_reach.py [--height M] [--wall M] [--nx N] [--ny N]
 """

@@ -20,8 +20,15 @@ from affordgrasp.execution import (
     grasp_variants,
     label_affordances,
 )
-from affordgrasp.execution._feasibility import tcp_pose_from_labels
+from affordgrasp.execution._feasibility import (
+    MAX_SHIFT,
+    WALL_ROOM,
+    plan_grasp,
+    tcp_pose_from_labels,
+    with_room,
+)
 from affordgrasp.execution._kinematics import R_FLIP_Z, rotation_angle
+from affordgrasp.execution._seen import OWN_PALM_HEIGHT
 from affordgrasp.execution._variants import DEFAULT_YAWS_DEG, LEVEL_BELOW, level_tilt_deg
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.selection import is_executable
@@ -364,6 +371,33 @@ def test_seen_points_in_the_way_of_the_hand_make_a_grasp_not_collision_free(
     assert not blocked.collision_free and "seen points" in str(blocked.reason)
 
 
+def test_the_palm_landing_on_a_higher_part_of_the_grasped_object_blocks_the_way_down(
+    kin: ArmKinematics,
+) -> None:
+    """The grasped object's own points do not block the hand near the grasp: its top, just
+    above the grasp centre, is where the palm stops by design. Where the object rises under
+    the palm (6 cm or more above the grasp centre), the guarded approach would stop
+    ``OWN_PALM_HEIGHT`` or more above the grasp and the fingers close over the object: those
+    points block the way down, as another object's points do at any height."""
+    T = _top_down((0.62, 0.0, 0.86), 90.0)
+    block = np.random.default_rng(0).uniform(-0.015, 0.015, size=(200, 3)) * [1.0, 1.0, 0.3]
+
+    def hits(dz: float, label: int) -> str | None:
+        pts = np.array([0.62, 0.0, 0.86 + dz]) + block
+        seen = SeenObstacles(pts, np.full(len(pts), label))
+        return seen.sweep_hits(kin, "right", T, top_z=1.08, approach_height=0.13, own_segment=3)
+
+    for dz in (0.01, 0.03, 0.05):
+        assert hits(dz, 3) is None
+    for dz in (0.06, 0.08):
+        hit = hits(dz, 3)
+        assert hit is not None and "palm" in hit
+        height_cm = float(hit.split(" cm above")[0].split()[-1])
+        assert height_cm >= OWN_PALM_HEIGHT * 100
+        assert hits(dz, 5) is not None
+    assert hits(0.03, 5) is not None
+
+
 def test_an_arm_that_cannot_reach_the_target_box_takes_no_grasp(kin: ArmKinematics) -> None:
     """With the target box 1.6 m to the side no arm can place, so no grasp is feasible; with
     the cell's target box the right arm can."""
@@ -420,6 +454,45 @@ def test_a_hand_that_just_clears_a_wall_is_caught_with_a_clearance(kin: ArmKinem
     assert kin.hand_sweep_collisions("right", last, top_z=box.top_z + 0.1) is None
     middle = _top_down((box.center[0], box.center[1], z), 90.0)
     assert kin.hand_collisions("right", middle, clearance=0.002) == ()
+
+
+def test_a_grasp_whose_hand_grazes_a_wall_is_shifted_away_from_it(kin: ArmKinematics) -> None:
+    """A hand that just clears the right wall is moved a few millimetres towards the middle,
+    where its way down keeps ``WALL_ROOM`` from every wall; a hand in the middle stays. A
+    grasp 4 cm from the near wall, closing along it, is planned with that shift, and planned
+    as asked without it."""
+    box = DEFAULT_SOURCE_BOX
+    right_y = box.center[1] - box.size[1] / 2
+    z = box.floor_z + 0.05
+    top_z = box.top_z + 0.1
+    last = None
+    for y in np.arange(box.center[1], right_y, -0.0005):
+        T = _top_down((box.center[0], float(y), z), 90.0)
+        if kin.hand_collisions("right", T):
+            break
+        last = T
+    assert last is not None
+    roomy = with_room(kin, "right", last, top_z=top_z)
+    assert roomy is not None
+    shift = roomy.translation - last.translation
+    assert 0 < shift[1] <= MAX_SHIFT and abs(shift[0]) < 1e-9 and abs(shift[2]) < 1e-9
+    assert np.allclose(roomy.rotation(), last.rotation())
+    near = kin.hand_sweep_collisions("right", roomy, top_z=top_z, clearance=WALL_ROOM)
+    assert near is None or not any("wall" in c.geom2 for c in near[1])
+    middle = _top_down((box.center[0], box.center[1], z), 90.0)
+    assert with_room(kin, "right", middle, top_z=top_z) is None
+
+    T = _top_down((box.center[0] - box.size[0] / 2 + 0.04, -0.0486, box.floor_z + 0.03), 90.0)
+    asked = plan_grasp(kin, T, "right", q_current=kin.home("right"), room=0.0)
+    shifted = plan_grasp(kin, T, "right", q_current=kin.home("right"))
+    assert asked.feasible and asked.shift == 0.0
+    assert shifted.feasible and 0 < shifted.shift <= MAX_SHIFT
+    moved = shifted.T_robot_tcp_grasp.translation - T.translation
+    assert moved[0] > 0  # away from the near wall, into the box
+    near = kin.hand_sweep_collisions(
+        "right", shifted.T_robot_tcp_grasp, top_z=top_z, clearance=WALL_ROOM
+    )
+    assert near is None or not any("wall" in c.geom2 for c in near[1])
 
 
 @pytest.mark.parametrize("axis", [(1.0, 0.0, 0.0), (0.965, -0.061, 0.255), (1.0, 0.0, -0.3)])
@@ -619,3 +692,32 @@ def test_whether_an_arm_can_place_is_answered_once_per_self_model_and_other_arm(
     another = ArmKinematics({"source": DEFAULT_SOURCE_BOX, "target": DEFAULT_TARGET_BOX})
     _placing.can_place(another, "right", DEFAULT_TARGET_BOX, q_current=home)
     assert planned == ["right"] * 3
+
+
+def test_release_poses_come_in_order_each_reachable_and_the_first_is_find_place_pose(
+    kin: ArmKinematics,
+) -> None:
+    """The transport's fallbacks: ``find_place_poses`` yields several distinct release poses
+    above the target box, each reached by IK without collision, the first being the one
+    ``find_place_pose`` returns."""
+    from affordgrasp.execution._placing import R_TOP_DOWN, find_place_pose, find_place_poses
+
+    home = kin.home("right")
+    poses = list(
+        itertools.islice(
+            find_place_poses(kin, "right", DEFAULT_TARGET_BOX, R_robot_tcp=R_TOP_DOWN, q_seed=home),
+            4,
+        )
+    )
+    assert len(poses) == 4
+    first = find_place_pose(kin, "right", DEFAULT_TARGET_BOX, R_robot_tcp=R_TOP_DOWN, q_seed=home)
+    assert first is not None
+    assert np.allclose(poses[0][0].wxyz_xyz, first[0].wxyz_xyz)
+    keys = {tuple(np.round(T.wxyz_xyz, 6)) for T, _ in poses}
+    assert len(keys) == 4
+    for T, q in poses:
+        assert DEFAULT_TARGET_BOX.contains(
+            np.array([[*T.translation[:2], DEFAULT_TARGET_BOX.center[2]]])
+        )[0]
+        assert np.allclose(kin.fk("right", q).translation, T.translation, atol=2e-3)
+        assert not kin.collisions("right", q)

@@ -43,6 +43,7 @@ drag are in ``_pulling``; the phases, the configuration and the report in ``_con
 from __future__ import annotations
 
 import contextlib
+import itertools
 from collections.abc import Callable
 
 import numpy as np
@@ -65,6 +66,8 @@ from affordgrasp.execution._vmp import VMP
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.robot import Arm, Robot
 
+# Release poses the transport tries, in ``place_poses``' order, before it gives up.
+PLACE_POSES = 4
 # Share of the lift's duration after which it is guarded against collisions (the reading then
 # is the reference: the object's weight is taken by then).
 _LIFT_GUARD_DELAY = 0.4
@@ -418,17 +421,28 @@ class GraspExecutor:
         T_now = self.kinematics.fk(run.arm, q_now)
 
         def plan(state: ArmState) -> list[Trajectory]:
-            T_place, q_place = self.motion.place_pose(target_box, T_now.rotation(), q_now, state)
-            # The via-point clears the rims by the held object's reach if the arm gets there,
-            # else by as much of it as it can; the joint path, blind to what the hand holds, is
-            # last.
-            traj, reason = self.motion.vmp_transport(T_now, T_place, q_now, state)
-            if traj is not None:
-                return [traj]
-            run.event("replanned", f"VMP path unusable ({reason}); joint path instead")
-            return self.motion.held_joint_transport(
-                q_now, T_now, T_place, q_place, target_box, state
-            )
+            poses = self.motion.place_poses(target_box, T_now.rotation(), q_now, state)
+            failed: PhaseFailure | None = None
+            for T_place, q_place in itertools.islice(poses, PLACE_POSES):
+                if failed is not None:
+                    run.event("replanned", f"{failed.detail}; another release pose")
+                # The via-point clears the rims by the held object's reach if the arm gets
+                # there, else by as much of it as it can; the joint path, blind to what the
+                # hand holds, is last.
+                traj, reason = self.motion.vmp_transport(T_now, T_place, q_now, state)
+                if traj is not None:
+                    return [traj]
+                run.event("replanned", f"VMP path unusable ({reason}); joint path instead")
+                try:
+                    return self.motion.held_joint_transport(
+                        q_now, T_now, T_place, q_place, target_box, state
+                    )
+                except PhaseFailure as failure:
+                    if failure.code != "unreachable":
+                        raise
+                    failed = failure
+            assert failed is not None  # place_poses raises when it has no pose at all
+            raise failed
 
         try:
             trajs = plan(run.state())

@@ -19,7 +19,7 @@ the safe height above the box to the grasp, would sweep through seen points of o
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,6 +46,20 @@ SIDE_PREFERENCE_RAD = 1.0
 # Steps of ``straight_up``, m: the executor's own lifts and retreats step 1 cm at a time.
 UP_STEP = 0.01
 
+# Room the open hand keeps from a box wall on its way down when the grasp allows it, m: a
+# hand that passes a wall closer than this is shifted away from it (``with_room``).
+WALL_ROOM = 0.003
+# The largest such shift, m: well inside the 2 cm the open fingers leave on each side.
+MAX_SHIFT = 0.008
+
+# A wall's inward normal in its box's frame, by part name (``BoxSpec.wall_parts``).
+_INWARD = {
+    "wall_front": (-1.0, 0.0),
+    "wall_back": (1.0, 0.0),
+    "wall_left": (0.0, -1.0),
+    "wall_right": (0.0, 1.0),
+}
+
 
 @dataclass(frozen=True)
 class GraspPlan:
@@ -64,6 +78,7 @@ class GraspPlan:
         reason: Why it is not feasible, else None.
         roll_deg: Rolled about the TCP's x axis (closing), thumb side down, degrees.
         yaw_deg: Turned about the robot's vertical through the grasp centre, degrees.
+        shift: Horizontal shift of the TCP from the asked grasp centre, m (``with_room``).
     """
 
     arm: Arm
@@ -78,6 +93,7 @@ class GraspPlan:
     reason: str | None
     roll_deg: float = 0.0
     yaw_deg: float = 0.0
+    shift: float = 0.0
 
     @property
     def feasible(self) -> bool:
@@ -101,6 +117,58 @@ def sweep_top(kinematics: ArmKinematics, T_pre: SE3) -> float:
     return float(p[2])
 
 
+def with_room(
+    kinematics: ArmKinematics, arm: Arm, T_tcp: SE3, *, top_z: float, room: float = WALL_ROOM
+) -> SE3 | None:
+    """``T_tcp`` shifted horizontally away from the box walls that ``arm``'s open hand passes
+    nearer than ``room`` m on its way down from ``top_z`` (clear of every wall by ``room``
+    after the shift), or None when it has that room already or no shift up to ``MAX_SHIFT``
+    gives it.
+
+    The labels count only overlaps, but a hand that grazes a wall on its way down meets it:
+    the wrist feels the touch as a collision. Shifting the grasp a few millimetres keeps the
+    object well inside the open fingers. Floors and tables are not walls: the guarded
+    approach stops on a floor by force."""
+    walls = _tight_walls(kinematics, arm, T_tcp, top_z, room)
+    if not walls:
+        return None
+    push = np.zeros(3)
+    for inward in {k: v for k, v, _ in walls}.values():
+        push += inward
+    norm = float(np.linalg.norm(push))
+    need = max(room - d for _, _, d in walls)
+    if norm < 1e-9 or need > MAX_SHIFT:
+        return None
+    push /= norm
+    for shift in (need + 0.001, min(2.0 * need + 0.001, MAX_SHIFT)):
+        T = SE3.from_rotation_and_translation(T_tcp.rotation(), T_tcp.translation + shift * push)
+        if not _tight_walls(kinematics, arm, T, top_z, room):
+            return T
+    return None
+
+
+def _tight_walls(
+    kinematics: ArmKinematics, arm: Arm, T_tcp: SE3, top_z: float, room: float
+) -> list[tuple[str, NDArray[np.float64], float]]:
+    """(wall, its inward normal in the robot frame, distance) for each box wall the open hand
+    comes nearer than ``room`` at the first height on its way down where any does."""
+    out = []
+    step = 0.01
+    p = T_tcp.translation
+    for h in np.append(np.arange(0.0, max(top_z - p[2], 0.0), step), max(top_z - p[2], 0.0)):
+        T = SE3.from_rotation_and_translation(T_tcp.rotation(), p + np.array([0.0, 0.0, h]))
+        for c in kinematics.hand_collisions(arm, T, clearance=room):
+            parts = c.geom2.split("/")
+            box = kinematics.boxes.get(parts[1]) if len(parts) == 3 else None
+            if box is None or parts[2] not in _INWARD:
+                continue  # a floor or a table
+            inward = box.R_robot_box() @ np.array([*_INWARD[parts[2]], 0.0])
+            out.append((c.geom2, inward, c.distance))
+        if out:
+            return out
+    return out
+
+
 def plan_grasp(
     kinematics: ArmKinematics,
     T_robot_grasp: SE3,
@@ -118,6 +186,7 @@ def plan_grasp(
     rolls_deg: Sequence[float] = DEFAULT_ROLLS_DEG,
     yaws_deg: Sequence[float] = DEFAULT_YAWS_DEG,
     width: float | None = None,
+    room: float = WALL_ROOM,
 ) -> GraspPlan:
     """The best way for ``arm`` to take the grasp at ``T_robot_grasp`` (see the module doc).
 
@@ -150,6 +219,8 @@ def plan_grasp(
         yaws_deg: Turns about the robot's vertical, tried at the first tilt once no tilt or
             roll is feasible, those that fit ``width`` (``yaw_fits``); () for none.
         width: The grasp's width, m (``GraspAffordance.width``); None: unknown.
+        room: A variant whose hand passes a wall nearer than this on its way down is tried
+            first shifted away from it (``with_room``), as it is otherwise; 0 for none.
     """
     if not (np.isfinite(prepose_offset) and prepose_offset >= 0):
         raise InputError(f"prepose_offset must be >= 0 m, got {prepose_offset}")
@@ -171,6 +242,19 @@ def plan_grasp(
     # collides whatever the arm does, and costs no IK to rule out.
     free: list[tuple[SE3, SE3, bool, float, float, float, float]] = []
     first_hit: str | None = None
+
+    def seen_hit(T_tcp: SE3, top_z: float) -> str | None:
+        if obstacles is None:
+            return None
+        return obstacles.sweep_hits(
+            kinematics,
+            arm,
+            T_tcp,
+            top_z=top_z,
+            approach_height=prepose_offset + 0.01,
+            own_segment=segment,
+        )
+
     for v in variants:
         T_tcp, flipped, tilt, roll, yaw = (
             v.T_robot_tcp,
@@ -186,18 +270,10 @@ def plan_grasp(
             h, hits = swept
             first_hit = first_hit or f"hand: {hits[0]}, {h * 100:.0f} cm above the grasp"
             continue
-        if obstacles is not None:
-            seen = obstacles.sweep_hits(
-                kinematics,
-                arm,
-                T_tcp,
-                top_z=top_z,
-                approach_height=prepose_offset + 0.01,
-                own_segment=segment,
-            )
-            if seen is not None:
-                first_hit = first_hit or f"hand: {seen}"
-                continue
+        seen = seen_hit(T_tcp, top_z)
+        if seen is not None:
+            first_hit = first_hit or f"hand: {seen}"
+            continue
         free.append((T_tcp, T_pre, flipped, tilt, roll, yaw, top_z))
     best: GraspPlan | None = None
     fallback: GraspPlan | None = None
@@ -205,9 +281,33 @@ def plan_grasp(
         if best is not None and (tilt, roll, yaw) != (best.tilt_deg, best.roll_deg, best.yaw_deg):
             break  # the first tilt (then roll, then yaw) with a feasible variant wins
         lift_z = max(T_tcp.translation[2] + lift_height, top_z)
-        plan = _plan_variant(
-            kinematics, arm, T_tcp, T_pre, flipped, tilt, q_cur, q_other, lift_z, roll, yaw
-        )
+        plan = None
+        # A hand that grazes a wall on its way down is tried shifted away from it first,
+        # then as asked.
+        roomy = with_room(kinematics, arm, T_tcp, top_z=top_z, room=room) if room > 0 else None
+        if roomy is not None and seen_hit(roomy, top_z) is None:
+            plan = _plan_variant(
+                kinematics,
+                arm,
+                roomy,
+                prepose_of(roomy, prepose_offset),
+                flipped,
+                tilt,
+                q_cur,
+                q_other,
+                lift_z,
+                roll,
+                yaw,
+            )
+            plan = replace(
+                plan, shift=float(np.linalg.norm((roomy.translation - T_tcp.translation)[:2]))
+            )
+            if not plan.feasible:
+                plan = None
+        if plan is None:
+            plan = _plan_variant(
+                kinematics, arm, T_tcp, T_pre, flipped, tilt, q_cur, q_other, lift_z, roll, yaw
+            )
         if plan.feasible:
             if best is None or _joint_distance(plan.q_grasp, q_cur) < _joint_distance(
                 best.q_grasp, q_cur
@@ -486,10 +586,13 @@ def tcp_pose_from_labels(affordance: GraspAffordance, arm: Arm) -> SE3 | None:
 
 
 __all__ = [
+    "MAX_SHIFT",
     "SAFE_HEIGHT",
+    "WALL_ROOM",
     "GraspPlan",
     "label_affordances",
     "plan_grasp",
     "prepose_of",
     "tcp_pose_from_labels",
+    "with_room",
 ]

@@ -26,7 +26,7 @@ from affordgrasp.execution._config import ExecutorConfig
 from affordgrasp.execution._feasibility import GraspPlan, plan_grasp, tcp_pose_from_labels
 from affordgrasp.execution._held import HELD_MARGIN, HeldObject, held_clash
 from affordgrasp.execution._kinematics import ArmKinematics, rotation_angle
-from affordgrasp.execution._placing import find_place_pose, top_down_rotations
+from affordgrasp.execution._placing import find_place_poses, top_down_rotations
 from affordgrasp.execution._report import FailureCode, PhaseFailure
 from affordgrasp.execution._seen import SeenObstacles
 from affordgrasp.execution._trajectory import (
@@ -286,15 +286,16 @@ class MotionPlanner:
 
     # --- the transport ----------------------------------------------------------------------
 
-    def place_pose(
+    def place_poses(
         self,
         target_box: BoxSpec,
         R_now: NDArray[np.float64],
         q_now: NDArray[np.float64],
         state: ArmState,
-    ) -> tuple[SE3, NDArray[np.float64]]:
-        """A reachable, collision-free TCP pose above the target box (see find_place_pose)."""
-        found = find_place_pose(
+    ) -> Iterator[tuple[SE3, NDArray[np.float64]]]:
+        """Reachable, collision-free TCP poses above the target box, in order of preference
+        (see find_place_poses); "unreachable" when there is none."""
+        found = find_place_poses(
             self.kinematics,
             state.arm,
             target_box,
@@ -303,11 +304,13 @@ class MotionPlanner:
             q_other=state.q_other,
             hang=state.held.hang,
         )
-        if found is None:
+        first = next(found, None)
+        if first is None:
             raise PhaseFailure(
                 "unreachable", f"no reachable pose above the target box for the {state.arm} arm"
             )
-        return found
+        yield first
+        yield from found
 
     def vmp_transport(
         self, T_now: SE3, T_place: SE3, q_now: NDArray[np.float64], state: ArmState
@@ -414,15 +417,19 @@ class MotionPlanner:
                     continue
                 if q_high is q_place:
                     return [traj]
-                down = self.cartesian(
-                    T_high,
-                    T_place,
-                    traj.q[-1],
-                    state,
-                    v_max=c.max_tcp_speed / 2,
-                    what="lowering into the target box",
-                    q_goal=q_place,
-                )
+                try:
+                    down = self.cartesian(
+                        T_high,
+                        T_place,
+                        traj.q[-1],
+                        state,
+                        v_max=c.max_tcp_speed / 2,
+                        what="lowering into the target box",
+                        q_goal=q_place,
+                    )
+                except PhaseFailure as failure:
+                    why = failure.detail
+                    continue
                 return [traj, down]
         raise PhaseFailure("unreachable", f"transport: {why}")
 

@@ -1,12 +1,12 @@
 """Where an arm can release an object over the target box: candidate TCP poses above it, the
-first reachable one, and whether an arm can carry objects there at all (``can_place``, which
+reachable ones in order, and whether an arm can carry objects there at all (``can_place``, which
 the feasibility labels ask before they take a grasp with that arm).
 """
 
 from __future__ import annotations
 
 import weakref
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,6 +21,7 @@ __all__ = [
     "SAFE_HEIGHT",
     "can_place",
     "find_place_pose",
+    "find_place_poses",
     "place_candidates",
     "top_down_at",
     "top_down_rotations",
@@ -64,7 +65,11 @@ def place_candidates(
     for dz in heights:
         p = np.array([target_box.center[0], target_box.center[1], target_box.top_z + dz])
         out.append(SE3.from_rotation_and_translation(R_robot_tcp, p))
-        out.extend(SE3.from_rotation_and_translation(R, p) for R in top_down)
+        out.extend(
+            SE3.from_rotation_and_translation(R, p)
+            for R in top_down
+            if not np.allclose(R, R_robot_tcp, atol=1e-9)  # held top-down: already first
+        )
     return out
 
 
@@ -96,13 +101,38 @@ def find_place_pose(
     """The first reachable, collision-free release pose of :func:`place_candidates` and its
     joint positions, or None when ``arm`` cannot place into ``target_box``; ``hang`` is how
     far the held object reaches below the hand, m."""
+    return next(
+        find_place_poses(
+            kinematics,
+            arm,
+            target_box,
+            R_robot_tcp=R_robot_tcp,
+            q_seed=q_seed,
+            q_other=q_other,
+            hang=hang,
+        ),
+        None,
+    )
+
+
+def find_place_poses(
+    kinematics: ArmKinematics,
+    arm: Arm,
+    target_box: BoxSpec,
+    *,
+    R_robot_tcp: NDArray[np.float64],
+    q_seed: ArrayLike,
+    q_other: ArrayLike | None = None,
+    hang: float = 0.0,
+) -> Iterator[tuple[SE3, NDArray[np.float64]]]:
+    """Every reachable, collision-free release pose of :func:`place_candidates`, in its
+    order, with its joint positions (solved lazily: the first costs no more than one)."""
     for T in place_candidates(target_box, R_robot_tcp, hang=hang):
         if kinematics.hand_collisions(arm, T):
             continue
         ik = kinematics.solve_ik(arm, T, q_seed=q_seed, avoid_collisions=True, q_other=q_other)
         if ik.success and not ik.contacts:
-            return T, ik.q
-    return None
+            yield T, ik.q
 
 
 def can_place(

@@ -132,6 +132,7 @@ def plan_pull(
             lift_height=0.0,
             level=False,
             yaws_deg=(),  # the pull's own headings turn it
+            room=0.0,  # a press next to a wall is meant to be there
         )
         if not press.feasible:
             continue

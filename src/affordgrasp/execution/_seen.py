@@ -16,7 +16,19 @@ from affordgrasp.execution._kinematics import ArmKinematics
 from affordgrasp.geometry import SE3
 from affordgrasp.robot import Arm
 
-__all__ = ["SeenObstacles"]
+__all__ = ["OWN_PALM_HEIGHT", "SeenObstacles"]
+
+# Height above the grasp from which the palm and wrist must not meet the grasped object's own
+# seen points on the way down, m: the guarded approach would stop that high on them and the
+# fingers close above the object (the grasp centre lies ``ExtractorConfig.push_depth`` below
+# the seen top and the palm's face 2.8 cm above the TCP, so a palm that stops on the object's
+# top at the grasp is below it).
+OWN_PALM_HEIGHT = 0.02
+
+
+def _palm_like(name: str) -> bool:
+    """A rigid hand part that is not a finger or the thumb: palm, flange, last wrist link."""
+    return "proximal" not in name and "distal" not in name
 
 
 class SeenObstacles:
@@ -71,8 +83,9 @@ class SeenObstacles:
 
         Below ``approach_height`` above the grasp (the guarded approach) points of
         ``own_segment`` (one label, or every segment of a grasp around a whole object) are
-        ignored, and so is the thumb within 2 cm of the grasp, where it
-        meets the object by design.
+        ignored by the fingers and the thumb, and by the palm and the wrist below
+        ``OWN_PALM_HEIGHT``; the thumb within 2 cm of the grasp, where it meets the object by
+        design, ignores every point.
         """
         if self._tree is None:
             return None
@@ -122,7 +135,11 @@ class SeenObstacles:
                     continue
                 h = k[ok] * self.step
                 inside = g.contains(cand[ok] - h[:, None] * down_tcp)
-                keep = inside & ~(cand_own[ok] & (h < approach_height))
+                # The grasped object's own points count in the approach only for the palm
+                # and the wrist, and only higher than ``OWN_PALM_HEIGHT``: there the palm would
+                # land on a higher part of the object and close above what it reached for.
+                own_free = h < (OWN_PALM_HEIGHT if _palm_like(g.name) else approach_height)
+                keep = inside & ~(cand_own[ok] & own_free)
                 if "thumb" in g.name:
                     keep &= h >= 0.02  # the thumb meets the object near the grasp by design
                 counts += np.bincount(k[ok][keep], minlength=n_heights)
