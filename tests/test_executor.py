@@ -768,3 +768,29 @@ def test_the_joint_transport_turns_the_hand_when_no_via_pose_keeps_the_release_o
     np.testing.assert_allclose(q_path[-1], rec["q_place"], atol=1e-3)
     reached = kin.fk("right", q_path[-1]).translation
     np.testing.assert_allclose(reached, T_place.translation, atol=0.005)
+
+
+def test_a_carry_that_bumps_an_unknown_bar_goes_up_and_places_the_pipe() -> None:
+    """A bar the robot is not told about (``CellConfig.obstacles``) lies across the way from
+    the source box to the target box, at the height the held pipe passes: the carry bumps it,
+    rises, is planned again from there and places the pipe, instead of opening the hand where
+    the bump happened."""
+    bar = BoxSpec(center=(0.51, -0.45, 1.08), size=(0.30, 0.03, 0.03))
+    cell = Cell([_pipe()], config=CellConfig(robot=True, obstacles=(bar,)))
+    cell.drop_objects(np.random.default_rng(0))
+    _lay_pipe(cell, PIPE_XY)
+    robot = SimRobot(cell, camera_noise_seed=1)
+    kinematics = ArmKinematics({"source_box": cell.source_box, "target_box": cell.target_box})
+    state = cell.object_states()[0]
+    T = grasp_frame(
+        np.array([state.com[0], state.com[1], float(state.aabb_max[2]) - 0.01]),
+        np.array([0.0, 0.0, -1.0]),
+        np.array([0.0, 1.0, 0.0]),
+    )
+    report = GraspExecutor(robot, kinematics).execute(
+        GraspAffordance(T, width=2 * PIPE_RADIUS + 0.01), ARM, target_box=cell.target_box
+    )
+    bumps = [e for e in report.events if e.phase == Phase.TRANSPORT and e.kind == "replanned"]
+    assert any("wrist force changed" in e.detail and "planned again" in e.detail for e in bumps)
+    assert report.placed and report.reason is None, report.detail
+    assert cell.object_states()[0].in_target

@@ -169,6 +169,28 @@ def test_cell_config_rejects_bad_values() -> None:
         SettleConfig(lin_tol=0.0)
     with pytest.raises(InputError, match="unique"):
         Cell([_cube(), _cube()])
+    with pytest.raises(InputError, match="obstacles"):
+        CellConfig(obstacles=((0.5, -0.45, 1.0),))  # type: ignore[arg-type]
+
+
+def test_an_obstacle_in_the_config_is_a_solid_box_in_the_cell() -> None:
+    """``CellConfig.obstacles``: a static box of the given whole size, where the config puts
+    it, that stops what falls on it."""
+    bar = BoxSpec(center=(0.1, -1.2, 0.3), size=(0.2, 0.1, 0.04), yaw=0.5)
+    cell = Cell([_cube()], config=CellConfig(obstacles=(bar,)))
+    g = cell.model.geom("cell/obstacle0")
+    np.testing.assert_allclose(g.size, [0.1, 0.05, 0.02])
+    np.testing.assert_allclose(cell.data.geom_xpos[g.id], bar.center)
+    cell.drop_objects(np.random.default_rng(0))  # into the source box, then lifted onto the bar
+    m, d = cell.model, cell.data
+    body = m.body(body_name(cell.objects[0])).id
+    qadr = m.jnt_qposadr[m.body_jntadr[body]]
+    d.qvel[m.jnt_dofadr[m.body_jntadr[body]] : m.jnt_dofadr[m.body_jntadr[body]] + 6] = 0.0
+    d.qpos[qadr : qadr + 3] = [0.1, -1.2, 0.45]
+    d.qpos[qadr + 3 : qadr + 7] = [1.0, 0.0, 0.0, 0.0]
+    mujoco.mj_forward(m, d)
+    cell.step(600)
+    assert 0.32 < cell.data.xipos[body][2] < 0.40  # resting on the bar, 32 cm up
 
 
 # --- camera -------------------------------------------------------------------------------------

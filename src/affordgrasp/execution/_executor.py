@@ -415,12 +415,13 @@ class GraspExecutor:
         """VMP from the lift to above the target box, through a via-point over the rims; if
         that path would hit something known (the other arm), a collision-free joint path.
         When neither exists for the held object as estimated, and ``as_it_lay`` is given (the
-        object unseen after the lift, see ``held_as_it_lay``), planned again for that."""
+        object unseen after the lift, see ``held_as_it_lay``), planned again for that. A carry
+        that bumps into something with the object still in the hand goes up and is planned
+        again from there, once, instead of opening the hand where it is."""
         c = self.config
-        q_now = run.q()
-        T_now = self.kinematics.fk(run.arm, q_now)
 
-        def plan(state: ArmState) -> list[Trajectory]:
+        def plan(state: ArmState, q_now: NDArray[np.float64]) -> list[Trajectory]:
+            T_now = self.kinematics.fk(run.arm, q_now)
             poses = self.motion.place_poses(target_box, T_now.rotation(), q_now, state)
             failed: PhaseFailure | None = None
             for T_place, q_place in itertools.islice(poses, PLACE_POSES):
@@ -445,7 +446,7 @@ class GraspExecutor:
             raise failed
 
         try:
-            trajs = plan(run.state())
+            trajs = plan(run.state(), run.q())
         except PhaseFailure as failure:
             if failure.code != "unreachable" or as_it_lay is None:
                 raise
@@ -455,7 +456,32 @@ class GraspExecutor:
                 f"(hang {as_it_lay.hang:.3f} m, was {run.held.hang:.3f} m)",
             )
             run.held = as_it_lay
-            trajs = plan(run.state())
+            trajs = plan(run.state(), run.q())
+        try:
+            self._carry(run, trajs)
+        except PhaseFailure as bump:
+            if bump.code != "collided":
+                raise
+            # Opened here the object would fall wherever the bump happened, often outside
+            # both boxes: back off upwards and carry it on along a path planned from there.
+            run.event("replanned", f"{bump.detail}; up by {c.via_clearance:.2f} m, planned again")
+            run.hold(0.2)
+            z = self.kinematics.fk(run.arm, run.q()).translation[2] + c.via_clearance
+            up = self.motion.rise(run.q(), run.state(), z)
+            try:
+                if up is not None:
+                    self._carry(run, [up])
+                trajs = plan(run.state(), run.q())
+            except PhaseFailure as again:
+                if again.code == "dropped":
+                    raise
+                raise bump from again
+            self._carry(run, trajs)
+
+    def _carry(self, run: Run, trajs: list[Trajectory]) -> None:
+        """Follow ``trajs`` with the object in the hand, guarded against collisions (from the
+        wrist force now) and against the hand becoming empty ("dropped")."""
+        c = self.config
         collision = run.collision_guard("transport")
 
         def guard() -> bool:

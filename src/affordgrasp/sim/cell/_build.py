@@ -52,6 +52,8 @@ def build_cell_spec(config: CellConfig, objects: Sequence[ObjectSpec]) -> mujoco
     _add_arena(spec)
     _add_box_on_table(spec, SOURCE_BOX, config.source_box, config)
     _add_box_on_table(spec, TARGET_BOX, config.target_box, config)
+    for k, obstacle in enumerate(config.obstacles):
+        _add_obstacle(spec, k, obstacle, config)
     if config.robot:
         _attach_robot(spec, mobile_base=config.mobile_base)
     else:
@@ -129,6 +131,22 @@ def _add_arena(spec: mujoco.MjSpec) -> None:
         diffuse=[0.3, 0.3, 0.3],
         specular=[0.0, 0.0, 0.0],
         castshadow=False,
+    )
+
+
+def _add_obstacle(spec: mujoco.MjSpec, k: int, box: BoxSpec, config: CellConfig) -> None:
+    """A solid static box the robot is not told about (``CellConfig.obstacles``)."""
+    quat = [float(np.cos(box.yaw / 2)), 0.0, 0.0, float(np.sin(box.yaw / 2))]
+    spec.worldbody.add_geom(
+        name=f"cell/obstacle{k}",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=list(box.center),
+        quat=quat,
+        size=[v / 2 for v in box.size],
+        rgba=_TABLE_RGBA,
+        friction=[0.6, 0.005, 0.0001],
+        margin=config.margin,
+        solref=list(CONTACT_SOLREF),
     )
 
 

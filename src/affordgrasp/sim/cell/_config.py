@@ -85,6 +85,9 @@ class CellConfig:
             as Bullet and PhysX do by default): an island at rest costs no contact or solver
             work until an awake body touches it, which wakes the whole island. Grasps are
             computed in full, and so is everything that moves. False keeps every body awake.
+        obstacles: Solid static boxes in the cell that the robot is not told about (a pillar,
+            a fence, a cable tray: ``BoxSpec.size`` is the whole box), robot frame. They are
+            not in the known boxes, so the robot only feels them.
     """
 
     robot: bool = False
@@ -102,6 +105,7 @@ class CellConfig:
     margin: float = 0.0005
     settle: SettleConfig = field(default_factory=SettleConfig)
     sleep: bool = True
+    obstacles: tuple[BoxSpec, ...] = ()
 
     def __post_init__(self) -> None:
         if self.mobile_base and not self.robot:
@@ -126,6 +130,9 @@ class CellConfig:
         if len(pos) != 3 or not np.all(np.isfinite(pos)):
             raise InputError(f"head_camera_pos needs 3 finite values, got {self.head_camera_pos}")
         object.__setattr__(self, "head_camera_pos", pos)
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if not all(isinstance(b, BoxSpec) for b in self.obstacles):
+            raise InputError("obstacles must be BoxSpec instances (centre, whole size, yaw)")
         for box in (self.source_box, self.target_box):
             if box.floor_z - self.wall < 0.05:
                 raise InputError(f"box floor at {box.floor_z:.3f} m leaves no room for a table")
