@@ -473,8 +473,8 @@ class GraspExecutor:
                     self._carry(run, [up])
                 trajs = plan(run.state(), run.q())
             except PhaseFailure as again:
-                if again.code == "dropped":
-                    raise
+                if again.code not in ("collided", "unreachable"):
+                    raise  # an abort, or the object dropped on the way up
                 raise bump from again
             self._carry(run, trajs)
 
