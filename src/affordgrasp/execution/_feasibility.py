@@ -220,7 +220,7 @@ def plan_grasp(
             roll is feasible, those that fit ``width`` (``yaw_fits``); () for none.
         width: The grasp's width, m (``GraspAffordance.width``); None: unknown.
         room: A variant whose hand passes a wall nearer than this on its way down is tried
-            first shifted away from it (``with_room``), as it is otherwise; 0 for none.
+            first shifted away from it (``with_room``), then as asked; 0 for none.
     """
     if not (np.isfinite(prepose_offset) and prepose_offset >= 0):
         raise InputError(f"prepose_offset must be >= 0 m, got {prepose_offset}")
