@@ -433,20 +433,40 @@ def test_a_hand_straddling_a_wall_is_caught_at_its_pose_and_on_its_way_down(
     assert kin.hand_sweep_collisions("left", clear, top_z=1.08) is None
 
 
-def test_a_hand_that_just_clears_a_wall_is_caught_with_a_clearance(kin: ArmKinematics) -> None:
-    """A top-down hand moved towards the right wall, 0.5 mm at a time, to the last pose where
-    it touches nothing: there it passes within 2 mm of the wall, which a 2 mm clearance names
-    at the pose and on the way down; in the middle of the box the clearance finds nothing."""
+def _last_clear_towards_the_right_wall(kin: ArmKinematics, z: float) -> SE3:
+    """A top-down right hand at height ``z`` moved from the source box's middle towards its
+    right wall, 0.5 mm at a time: the last pose where it touches nothing."""
     box = DEFAULT_SOURCE_BOX
     right_y = box.center[1] - box.size[1] / 2
-    z = box.floor_z + 0.05
     last = None
     for y in np.arange(box.center[1], right_y, -0.0005):
         T = _top_down((box.center[0], float(y), z), 90.0)
         if kin.hand_collisions("right", T):
             break
         last = T
-    assert last is not None and last.translation[1] < box.center[1] - 0.1
+    assert last is not None
+    return last
+
+
+def _keeps_room_from_walls(kin: ArmKinematics, T: SE3, top_z: float) -> bool:
+    """The right hand's way down from ``top_z`` to ``T`` keeps ``WALL_ROOM`` from every wall,
+    at every centimetre (floors and tables may come nearer)."""
+    p = T.translation
+    for z in np.arange(p[2], top_z, 0.01):
+        up = SE3.from_rotation_and_translation(T.rotation(), [p[0], p[1], z])
+        if any("wall" in c.geom2 for c in kin.hand_collisions("right", up, clearance=WALL_ROOM)):
+            return False
+    return True
+
+
+def test_a_hand_that_just_clears_a_wall_is_caught_with_a_clearance(kin: ArmKinematics) -> None:
+    """A top-down hand moved towards the right wall, 0.5 mm at a time, to the last pose where
+    it touches nothing: there it passes within 2 mm of the wall, which a 2 mm clearance names
+    at the pose and on the way down; in the middle of the box the clearance finds nothing."""
+    box = DEFAULT_SOURCE_BOX
+    z = box.floor_z + 0.05
+    last = _last_clear_towards_the_right_wall(kin, z)
+    assert last.translation[1] < box.center[1] - 0.1
     hits = kin.hand_collisions("right", last, clearance=0.002)
     assert hits and all("wall_right" in c.geom2 and 0 <= c.distance < 0.002 for c in hits)
     swept = kin.hand_sweep_collisions("right", last, top_z=box.top_z + 0.1, clearance=0.002)
@@ -462,23 +482,16 @@ def test_a_grasp_whose_hand_grazes_a_wall_is_shifted_away_from_it(kin: ArmKinema
     grasp 4 cm from the near wall, closing along it, is planned with that shift, and planned
     as asked without it."""
     box = DEFAULT_SOURCE_BOX
-    right_y = box.center[1] - box.size[1] / 2
     z = box.floor_z + 0.05
     top_z = box.top_z + 0.1
-    last = None
-    for y in np.arange(box.center[1], right_y, -0.0005):
-        T = _top_down((box.center[0], float(y), z), 90.0)
-        if kin.hand_collisions("right", T):
-            break
-        last = T
-    assert last is not None
+    last = _last_clear_towards_the_right_wall(kin, z)
+    assert not _keeps_room_from_walls(kin, last, top_z)
     roomy = with_room(kin, "right", last, top_z=top_z)
     assert roomy is not None
     shift = roomy.translation - last.translation
     assert 0 < shift[1] <= MAX_SHIFT and abs(shift[0]) < 1e-9 and abs(shift[2]) < 1e-9
     assert np.allclose(roomy.rotation(), last.rotation())
-    near = kin.hand_sweep_collisions("right", roomy, top_z=top_z, clearance=WALL_ROOM)
-    assert near is None or not any("wall" in c.geom2 for c in near[1])
+    assert _keeps_room_from_walls(kin, roomy, top_z)
     middle = _top_down((box.center[0], box.center[1], z), 90.0)
     assert with_room(kin, "right", middle, top_z=top_z) is None
 
@@ -489,10 +502,7 @@ def test_a_grasp_whose_hand_grazes_a_wall_is_shifted_away_from_it(kin: ArmKinema
     assert shifted.feasible and 0 < shifted.shift <= MAX_SHIFT
     moved = shifted.T_robot_tcp_grasp.translation - T.translation
     assert moved[0] > 0  # away from the near wall, into the box
-    near = kin.hand_sweep_collisions(
-        "right", shifted.T_robot_tcp_grasp, top_z=top_z, clearance=WALL_ROOM
-    )
-    assert near is None or not any("wall" in c.geom2 for c in near[1])
+    assert _keeps_room_from_walls(kin, shifted.T_robot_tcp_grasp, top_z)
 
 
 @pytest.mark.parametrize("axis", [(1.0, 0.0, 0.0), (0.965, -0.061, 0.255), (1.0, 0.0, -0.3)])
@@ -694,13 +704,13 @@ def test_whether_an_arm_can_place_is_answered_once_per_self_model_and_other_arm(
     assert planned == ["right"] * 3
 
 
-def test_release_poses_come_in_order_each_reachable_and_the_first_is_find_place_pose(
+def test_release_poses_come_in_candidate_order_each_reachable_and_distinct(
     kin: ArmKinematics,
 ) -> None:
     """The transport's fallbacks: ``find_place_poses`` yields several distinct release poses
-    above the target box, each reached by IK without collision, the first being the one
-    ``find_place_pose`` returns."""
-    from affordgrasp.execution._placing import R_TOP_DOWN, find_place_pose, find_place_poses
+    above the target box in ``place_candidates``' order, each reached by IK without
+    collision."""
+    from affordgrasp.execution._placing import R_TOP_DOWN, find_place_poses, place_candidates
 
     home = kin.home("right")
     poses = list(
@@ -710,14 +720,15 @@ def test_release_poses_come_in_order_each_reachable_and_the_first_is_find_place_
         )
     )
     assert len(poses) == 4
-    first = find_place_pose(kin, "right", DEFAULT_TARGET_BOX, R_robot_tcp=R_TOP_DOWN, q_seed=home)
-    assert first is not None
-    assert np.allclose(poses[0][0].wxyz_xyz, first[0].wxyz_xyz)
-    keys = {tuple(np.round(T.wxyz_xyz, 6)) for T, _ in poses}
-    assert len(keys) == 4
+    keys = [
+        tuple(np.round(T.wxyz_xyz, 6)) for T in place_candidates(DEFAULT_TARGET_BOX, R_TOP_DOWN)
+    ]
+    order = [keys.index(tuple(np.round(T.wxyz_xyz, 6))) for T, _ in poses]
+    assert order == sorted(set(order))  # in the candidates' order, no pose twice
     for T, q in poses:
-        assert DEFAULT_TARGET_BOX.contains(
+        inside = DEFAULT_TARGET_BOX.contains(
             np.array([[*T.translation[:2], DEFAULT_TARGET_BOX.center[2]]])
         )[0]
+        assert inside
         assert np.allclose(kin.fk("right", q).translation, T.translation, atol=2e-3)
         assert not kin.collisions("right", q)

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from affordgrasp.execution._held import held_extent, held_points, wall_crossing
     from affordgrasp.execution._kinematics import ArmKinematics, Contact, IKResult, KinematicsConfig
     from affordgrasp.execution._motion import placing_demonstration
-    from affordgrasp.execution._placing import can_place, find_place_pose
+    from affordgrasp.execution._placing import can_place, find_place_poses
     from affordgrasp.execution._pull_plan import PullPlan, plan_pull
     from affordgrasp.execution._report import (
         FAILURE_CODES,
@@ -51,7 +51,7 @@ __all__ = [
     "SeenObstacles",
     "VMPConfig",
     "can_place",
-    "find_place_pose",
+    "find_place_poses",
     "grasp_variants",
     "held_extent",
     "held_points",
@@ -75,7 +75,7 @@ _LAZY = {
     "PullPlan": "_pull_plan",
     "SeenObstacles": "_seen",
     "can_place": "_placing",
-    "find_place_pose": "_placing",
+    "find_place_poses": "_placing",
     "grasp_variants": "_variants",
     "label_affordances": "_feasibility",
     "plan_grasp": "_feasibility",

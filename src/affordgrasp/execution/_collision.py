@@ -7,7 +7,7 @@ Every query writes into the one ``CollisionModel.data``: not thread-safe, as MuJ
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import mujoco
@@ -101,15 +101,23 @@ def hand_sweep_collisions(
     """The first hit of the open hand moved down from TCP height ``top_z``, m, to
     ``T_robot_tcp``, every ``step`` m (or its first pass nearer than ``clearance``); see
     ``ArmKinematics.hand_sweep_collisions``."""
+    for h, T in swept_poses(T_robot_tcp, top_z=top_z, step=step):
+        hits = hand_collisions(model, arm, T, clearance=clearance)
+        if hits:
+            return h, hits
+    return None
+
+
+def swept_poses(
+    T_robot_tcp: SE3, *, top_z: float, step: float = 0.01
+) -> Iterator[tuple[float, SE3]]:
+    """(height above ``T_robot_tcp``, pose) of the hand moved straight down from TCP height
+    ``top_z``, m, to ``T_robot_tcp``, every ``step`` m from the bottom up, the top included."""
     R = T_robot_tcp.rotation()
     p = T_robot_tcp.translation
     span = max(float(top_z - p[2]), 0.0)
     for h in np.append(np.arange(0.0, span, step), span):
-        T = SE3.from_rotation_and_translation(R, p + np.array([0.0, 0.0, h]))
-        hits = hand_collisions(model, arm, T, clearance=clearance)
-        if hits:
-            return float(h), hits
-    return None
+        yield float(h), SE3.from_rotation_and_translation(R, p + np.array([0.0, 0.0, h]))
 
 
 def _contacts(

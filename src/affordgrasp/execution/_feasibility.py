@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from affordgrasp.affordances import FeasibilityLabels, GraspAffordance
 from affordgrasp.errors import InputError
+from affordgrasp.execution._collision import swept_poses
 from affordgrasp.execution._kinematics import ARMS, ArmKinematics
 from affordgrasp.execution._placing import SAFE_HEIGHT, can_place
 from affordgrasp.execution._seen import SeenObstacles
@@ -153,10 +154,7 @@ def _tight_walls(
     """(wall, its inward normal in the robot frame, distance) for each box wall the open hand
     comes nearer than ``room`` at the first height on its way down where any does."""
     out = []
-    step = 0.01
-    p = T_tcp.translation
-    for h in np.append(np.arange(0.0, max(top_z - p[2], 0.0), step), max(top_z - p[2], 0.0)):
-        T = SE3.from_rotation_and_translation(T_tcp.rotation(), p + np.array([0.0, 0.0, h]))
+    for _, T in swept_poses(T_tcp, top_z=top_z):
         for c in kinematics.hand_collisions(arm, T, clearance=room):
             parts = c.geom2.split("/")
             box = kinematics.boxes.get(parts[1]) if len(parts) == 3 else None

@@ -20,7 +20,6 @@ __all__ = [
     "R_TOP_DOWN",
     "SAFE_HEIGHT",
     "can_place",
-    "find_place_pose",
     "find_place_poses",
     "place_candidates",
     "top_down_at",
@@ -88,33 +87,6 @@ def top_down_at(heading: float) -> NDArray[np.float64]:
     return turn_about_z(np.rad2deg(heading)) @ R_TOP_DOWN
 
 
-def find_place_pose(
-    kinematics: ArmKinematics,
-    arm: Arm,
-    target_box: BoxSpec,
-    *,
-    R_robot_tcp: NDArray[np.float64],
-    q_seed: ArrayLike,
-    q_other: ArrayLike | None = None,
-    hang: float = 0.0,
-) -> tuple[SE3, NDArray[np.float64]] | None:
-    """The first reachable, collision-free release pose of :func:`place_candidates` and its
-    joint positions, or None when ``arm`` cannot place into ``target_box``; ``hang`` is how
-    far the held object reaches below the hand, m."""
-    return next(
-        find_place_poses(
-            kinematics,
-            arm,
-            target_box,
-            R_robot_tcp=R_robot_tcp,
-            q_seed=q_seed,
-            q_other=q_other,
-            hang=hang,
-        ),
-        None,
-    )
-
-
 def find_place_poses(
     kinematics: ArmKinematics,
     arm: Arm,
@@ -172,8 +144,11 @@ def _placing_verdict(
     q_other: ArrayLike | None,
 ) -> str | None:
     """``can_place``'s answer, planned afresh from ``q_seed``."""
-    found = find_place_pose(
-        kinematics, arm, target_box, R_robot_tcp=R_TOP_DOWN, q_seed=q_seed, q_other=q_other
+    found = next(
+        find_place_poses(
+            kinematics, arm, target_box, R_robot_tcp=R_TOP_DOWN, q_seed=q_seed, q_other=q_other
+        ),
+        None,
     )
     if found is None:
         return f"the {arm} arm cannot reach a release pose above the target box"
