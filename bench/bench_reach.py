@@ -19,7 +19,14 @@ a grasp meets the wall; each map says how many of its points keep that room. The
 such a grasp a few millimetres away from the wall when that gives it room (``with_room``), so a
 ``~`` is a grasp no shift up to ``MAX_SHIFT`` frees.
 
-    python bench/bench_reach.py [--height M] [--wall M] [--nx N] [--ny N]
+With ``--bound``, the hand's own bound on the target grid is measured too (``hand_bound``):
+for each point, whether any orientation of the open hand (turns about the vertical, the palm's
+width axis and the closing axis, every ``--bound-step`` degrees over all of them) puts its
+palm, flange and last wrist link clear of the box, the fingers and thumb allowed to touch
+anything and no IK asked. A point without one is out of reach of this hand's power grasp
+whatever the arm, the stance or the contact rules.
+
+    python bench/bench_reach.py [--height M] [--wall M] [--nx N] [--ny N] [--bound]
 """
 
 from __future__ import annotations
@@ -133,6 +140,51 @@ def reach_map(box: BoxSpec, grid: Grid, height: float, *, turns: bool = True) ->
     return ReachMap(grid, cells, reasons, time.perf_counter() - t0)
 
 
+# The hand's parts that must stay clear of the box in ``hand_bound``: the fingers and thumb,
+# which bend and slide, may touch; these are rigid and carry the wrist.
+RIGID_PARTS = ("palm", "flange", "wri")
+
+
+def _rotation(axis: int, deg: float) -> np.ndarray:
+    a = np.deg2rad(deg)
+    c, s = np.cos(a), np.sin(a)
+    i, j = [k for k in range(3) if k != axis]
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
+def hand_bound(
+    box: BoxSpec, grid: Grid, height: float, step_deg: float
+) -> dict[tuple[int, int], bool]:
+    """(i, j) -> whether some orientation of either open hand with its TCP at the grid point,
+    ``height`` over the floor, keeps the palm, flange and last wrist link clear of the boxes
+    (``RIGID_PARTS``; fingers may touch): turns about the vertical over 360°, about the palm's
+    width axis over ±90° and about the closing axis over 360°, every ``step_deg``."""
+    kin = ArmKinematics({"source": box, "target": DEFAULT_TARGET_BOX})
+    R_down = np.diag([1.0, -1.0, -1.0])  # top-down, closing along x
+    turns = [
+        _rotation(2, a + np.degrees(box.yaw)) @ R_down @ _rotation(1, t) @ _rotation(0, r)
+        for a in np.arange(0.0, 360.0, step_deg)
+        for t in np.arange(-90.0, 90.0 + 1e-9, step_deg)
+        for r in np.arange(-180.0, 180.0, step_deg)
+    ]
+    out: dict[tuple[int, int], bool] = {}
+    for (i, dx), (j, dy) in itertools.product(enumerate(grid.xs), enumerate(grid.ys)):
+        p = np.array(box.center) + box.R_robot_box() @ np.array([dx, dy, 0.0])
+        p[2] = box.floor_z + height
+        out[(i, j)] = any(
+            not any(
+                part in c.geom1
+                for c in kin.hand_collisions(arm, SE3.from_rotation_and_translation(R, p))
+                for part in RIGID_PARTS
+            )
+            for R in turns
+            for arm in ("right", "left")
+        )
+    return out
+
+
 def _print_map(m: ReachMap) -> None:
     ok, n = m.grasps()
     pts, npts = m.points()
@@ -158,6 +210,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wall", type=float, default=0.04, help="target grid's distance to walls, m")
     ap.add_argument("--nx", type=int, default=6, help="target grid rows along the box's x")
     ap.add_argument("--ny", type=int, default=8, help="target grid columns along the box's y")
+    ap.add_argument(
+        "--bound", action="store_true", help="measure the hand's bound on the target grid too"
+    )
+    ap.add_argument("--bound-step", type=float, default=15.0, help="its angle step, degrees")
     args = ap.parse_args(argv)
     box = DEFAULT_SOURCE_BOX
     s = ", ".join(f"{v:.2f}" for v in box.size)
@@ -185,6 +241,21 @@ def main(argv: list[str] | None = None) -> int:
           f"{pts / npts:.0%} ({pts}/{npts}); with {ROOM * 1000:.0f} mm of room "
           f"{roomy / npts:.0%} ({roomy}/{npts}); without turns about the vertical "
           f"{before / npts:.0%} ({before}/{npts})")  # fmt: skip
+    if args.bound:
+        t0 = time.perf_counter()
+        grid = Grid.to_walls(label, box, args.wall, args.nx, args.ny)
+        bound = hand_bound(box, grid, args.height, args.bound_step)
+        n = sum(bound.values())
+        print(f"\nthe hand's bound on the target grid: {n}/{npts} points ({n / npts:.0%}) have "
+              "an orientation with the palm, flange and last wrist link clear of the box "
+              f"(fingers may touch, no IK; every {args.bound_step:.0f}°, "
+              f"{time.perf_counter() - t0:.0f} s); no orientation at all (x):")  # fmt: skip
+        for i in reversed(range(args.nx)):
+            print(
+                "      " + " ".join(f"{'o' if bound[(i, j)] else 'x':>3}" for j in range(args.ny))
+            )
+        if n / npts < TARGET_POINTS:
+            print(f"  the target ({TARGET_POINTS:.0%}) is above this hand's bound")
     return 0
 
 
