@@ -12,12 +12,17 @@ time per episode, failure reasons, what stopped the robot (the refusals named in
 - fewer than 1 episode in 10 ends "no reachable affordance" with objects left;
 - wall time per episode < 60 s (every episode, i.e. the maximum, one core each).
 
+With ``--modes manual,semi-autonomous,autonomous`` the manual and semi-autonomous modes run
+too, on the same seeds, each with the scripted operator (``experiments._operators``), and the
+table has a row for each beside the paper's three.
+
 Every finished episode is written to ``--out`` at once (atomically), so a campaign stopped early
 still leaves its results; ``--report FILE`` prints the table again from such a file.
 
     python bench/bench_episodes.py [--seeds 25] [--first-seed 0]
         [--policies clearance thorough highest] [--object-sets full paper] [--n-objects 6]
-        [--objects FILE ...] [--workers N] [--out bench-results/episodes.json]
+        [--objects FILE ...] [--modes manual,semi-autonomous,autonomous] [--workers N]
+        [--out bench-results/episodes.json]
     python bench/bench_episodes.py --report bench-results/episodes.json
 """
 
@@ -60,6 +65,7 @@ class Task:
     object_set: str = "full"
     mobile: bool = False  # the platform drives; other stances are tried (EpisodeConfig.mobile)
     stances: bool = True  # with mobile: False keeps to the start stance (a baseline)
+    mode: str = "autonomous"  # manual and semi-autonomous: with the scripted operator
 
 
 def run_task(task: Task) -> dict[str, Any]:
@@ -79,7 +85,7 @@ def run_task(task: Task) -> dict[str, Any]:
             stances=DEFAULT_STANCES if task.stances else DEFAULT_STANCES[:1],
         )
         result = run_episode(
-            seed=task.seed, policy=task.policy, objects=task.objects, config=config
+            seed=task.seed, mode=task.mode, policy=task.policy, objects=task.objects, config=config
         )
         return {"ok": True, "result": result.to_dict()}
     except Exception as exc:
@@ -91,6 +97,7 @@ def error_record(task: Task, exc: BaseException, tb: str) -> dict[str, Any]:
     lines = [ln for ln in tb.strip().splitlines() if ln.strip()]
     return {
         "policy": task.policy,
+        "mode": task.mode,
         "object_set": task.object_set,
         "seed": task.seed,
         "error": f"{type(exc).__name__}: {exc}",
@@ -98,9 +105,16 @@ def error_record(task: Task, exc: BaseException, tb: str) -> dict[str, Any]:
     }
 
 
+def row_name(policy: str, mode: str) -> str:
+    """A row of the table: the policy of an autonomous episode, else the mode's scripted
+    operator."""
+    return policy if mode == "autonomous" else f"{mode} (scripted)"
+
+
 def progress_line(done: int, total: int, task: Task, outcome: dict[str, Any]) -> str:
     head = (
-        f"[{done:>{len(str(total))}}/{total}] {task.policy:<10} {task.object_set:<5} "
+        f"[{done:>{len(str(total))}}/{total}] {row_name(task.policy, task.mode):<10} "
+        f"{task.object_set:<5} "
         f"seed {task.seed:>3}:"
     )
     if not outcome["ok"]:
@@ -157,7 +171,7 @@ def run_campaign(
         (episodes if outcome["ok"] else errors).append(
             outcome["result"] if outcome["ok"] else outcome["error"]
         )
-        episodes.sort(key=lambda r: (r.get("object_set", "full"), r["policy"], r["seed"]))
+        episodes.sort(key=lambda r: (r.get("object_set", "full"), _row_of(r), r["seed"]))
         write_atomic(out, doc)
         print(progress_line(done, len(tasks), task, outcome), file=log, flush=True)
 
@@ -232,6 +246,10 @@ class Summary:
         return self.objects_cleared / self.objects_total if self.objects_total else 0.0
 
 
+def _row_of(r: dict[str, Any]) -> str:
+    return row_name(r["policy"], r.get("mode", "autonomous"))
+
+
 def mean_std(values: Sequence[float]) -> tuple[float, float]:
     """Mean and sample standard deviation (0 for fewer than two values)."""
     if not values:
@@ -243,7 +261,7 @@ def summarize(episodes: Sequence[dict[str, Any]]) -> dict[tuple[str, str], Summa
     """One Summary per (object set, policy), in the order they first appear."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in episodes:
-        groups.setdefault((r.get("object_set", "full"), r["policy"]), []).append(r)
+        groups.setdefault((r.get("object_set", "full"), _row_of(r)), []).append(r)
     out = {}
     for (object_set, policy), rs in groups.items():
         walls = [r["wall_time_s"] for r in rs]
@@ -300,6 +318,8 @@ def best_policy(summaries: dict[tuple[str, str], Summary]) -> str | None:
     success rate."""
     totals: dict[str, list[int]] = {}
     for s in summaries.values():
+        if s.policy.endswith("(scripted)"):
+            continue  # an operator's row, not a policy's
         t = totals.setdefault(s.policy, [0, 0, 0, 0])
         t[0] += s.objects_cleared
         t[1] += s.objects_total
@@ -314,6 +334,7 @@ def best_policy(summaries: dict[tuple[str, str], Summary]) -> str | None:
 # Fig. 4 of the paper (25 experiments of 6 objects on ARMAR-6): executions, successes, failures,
 # objects cleared (= successes) of 150, mean ± std per experiment, duration mean ± std in s.
 PAPER_ROWS = (
+    ("paper manual", 227, 150, 77, 150, (9.1, 2.9), (6.0, 0.0), (3.1, 2.9), (299, 81)),
     ("paper semi-autonomous", 199, 143, 56, 150, (8.0, 2.5), (5.7, 0.5), (2.2, 2.6), (328, 92)),
     ("paper autonomous", 236, 135, 101, 150, (9.4, 2.9), (5.4, 0.8), (4.0, 3.1), (322, 75)),
 )
@@ -455,15 +476,19 @@ def make_tasks(
     object_sets: Sequence[str] = ("full",),
     mobile: bool = False,
     stances: bool = True,
+    modes: Sequence[str] = ("autonomous",),
 ) -> list[Task]:
-    """Seeds ``first_seed`` .. ``first_seed + seeds - 1`` in seed-major order, so the policies
-    and object sets progress together and a stopped campaign is paired."""
+    """Seeds ``first_seed`` .. ``first_seed + seeds - 1`` in seed-major order, so the modes,
+    policies and object sets progress together and a stopped campaign is paired. The autonomous
+    mode runs every policy; the manual and semi-autonomous modes run once each, with the
+    scripted operator (the first policy is recorded, and used only if it switches)."""
     objs = tuple(str(Path(o).resolve()) for o in objects)
+    rows = [(m, p) for m in modes for p in (policies if m == "autonomous" else policies[:1])]
     return [
-        Task(p, s, n_objects, objs, object_set=o, mobile=mobile, stances=stances)
+        Task(p, s, n_objects, objs, object_set=o, mobile=mobile, stances=stances, mode=m)
         for s in range(first_seed, first_seed + seeds)
         for o in object_sets
-        for p in policies
+        for m, p in rows
     ]
 
 
@@ -480,6 +505,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "held-out seeds)",
     )
     ap.add_argument("--policies", nargs="+", default=["clearance", "thorough", "highest"])
+    ap.add_argument(
+        "--modes",
+        default="autonomous",
+        help="comma-separated operational modes, e.g. manual,semi-autonomous,autonomous: "
+        "manual and semi-autonomous run with the scripted operator (default autonomous)",
+    )
     ap.add_argument(
         "--object-sets",
         nargs="+",
@@ -509,6 +540,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     from affordgrasp.selection import policy_names  # no mujoco here: cheap in the parent
 
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    known_modes = ("manual", "semi-autonomous", "autonomous")
+    if not modes or any(m not in known_modes for m in modes):
+        ap.error(f"--modes takes a comma-separated list of {', '.join(known_modes)}")
     unknown = [p for p in args.policies if p not in policy_names()]
     missing = [o for o in args.objects if not Path(o).is_file()]
     bad_counts = args.seeds < 1 or args.n_objects < 1 or args.workers < 1 or args.first_seed < 0
@@ -526,8 +561,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         object_sets=args.object_sets,
         mobile=args.mobile,
         stances=not args.start_stance_only,
+        modes=modes,
     )
     meta = {
+        "modes": modes,
         "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
         "policies": list(args.policies),
         "object_sets": list(args.object_sets),
@@ -538,7 +575,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "workers": args.workers,
     }
     print(
-        f"{len(tasks)} episodes ({args.seeds} seeds x {', '.join(args.policies)} x "
+        f"{len(tasks)} episodes ({args.seeds} seeds x {', '.join(modes)} "
+        f"({', '.join(args.policies)}) x "
         f"{', '.join(args.object_sets)} set), "
         f"{args.workers} workers -> {args.out}",
         flush=True,

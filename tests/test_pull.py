@@ -104,7 +104,7 @@ def test_a_pull_that_moved_nothing_is_not_repeated_but_one_that_moved_the_object
     """The episode's rule: a pull repeats an earlier one (and is skipped) when it has the same
     tool and way and its contact lies within 2 cm of the earlier contact; the object moved 4
     cm, the other tool, or another wall make it a new pull."""
-    from affordgrasp.experiments._episode import _repeats
+    from affordgrasp.loop._loop import repeats as _repeats
 
     earlier = PullAffordance(np.array([0.5, -0.3, 0.86]), np.array([0.0, 1.0, 0.0]), 0.1, 0, 0.01)
     done = {**earlier.to_dict(), "arm": "right", "outcome": "pulled"}

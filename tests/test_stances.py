@@ -11,14 +11,15 @@ from affordgrasp.affordances import GraspAffordance, grasp_frame  # noqa: E402
 from affordgrasp.execution import ArmKinematics, GraspExecutor, Phase, label_affordances  # noqa: E402
 from affordgrasp.execution._stance import (  # noqa: E402
     CLEAR_OF_TABLE_X,
+    DEFAULT_STANCES,
     BaseFrameRobot,
     Stance,
     StanceModels,
     boxes_seen_from,
     route,
 )
-from affordgrasp.experiments._episode import EpisodeConfig, _grasp_from_another_stance  # noqa: E402
 from affordgrasp.geometry import SE3, BoxSpec, quaternion_from_matrix  # noqa: E402
+from affordgrasp.loop._loop import grasp_from_another_stance  # noqa: E402
 from affordgrasp.robot import drive_to  # noqa: E402
 from affordgrasp.sim.cell import Cell, CellConfig  # noqa: E402
 from affordgrasp.sim.objects import ObjectSpec, Part, body_name  # noqa: E402
@@ -83,8 +84,8 @@ def test_a_grasp_unreachable_from_the_start_stance_is_reached_from_another() -> 
     assert home.labels is not None and not home.labels.feasible
 
     executor = GraspExecutor(robot, kin)
-    g = _grasp_from_another_stance(
-        [grasp], EpisodeConfig(mobile=True), StanceModels(boxes, kin), robot, executor, boxes,
+    g = grasp_from_another_stance(
+        [grasp], DEFAULT_STANCES, StanceModels(boxes, kin), robot, executor, boxes,
         None, True,
     )  # fmt: skip
     assert g is not None and g.stance != Stance(0.0, 0.0)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+from typing import Any
 
 from affordgrasp.commands._args import seed
 from affordgrasp.commands.extract import write_json_atomic
@@ -19,7 +21,27 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "is empty, 10 grasps failed, 10 minutes of simulated time passed or no reachable "
         "affordance remains.",
     )
-    p.add_argument("--mode", choices=MODES, default="autonomous", help="operational mode")
+    p.add_argument(
+        "--mode",
+        choices=MODES,
+        default="autonomous",
+        help="operational mode of the first decision (the operator may switch): manual (a line "
+        "on the camera image), semi-autonomous (an affordance by id) or autonomous (default)",
+    )
+    p.add_argument(
+        "--operator",
+        choices=("scripted", "terminal", "policy"),
+        default=None,
+        help="who decides: scripted (default for manual and semi-autonomous: a scripted "
+        "operator that reads the simulator's ground truth as a person reads the scene), "
+        "terminal (you, at this terminal), policy (default for autonomous: no operator)",
+    )
+    p.add_argument(
+        "--looks",
+        metavar="DIR",
+        default=None,
+        help="where the terminal operator's pictures of each look go (default: next to --out)",
+    )
     p.add_argument("--seed", type=seed, required=True, help="same seed, same episode")
     p.add_argument("--objects", nargs="+", metavar="FILE", default=[], help="OBJ/STL/URDF")
     p.add_argument(
@@ -50,7 +72,8 @@ def _print_grasp(r: GraspRecord) -> None:
     where = f" from stance ({r.stance[0]:+.2f}, {r.stance[1]:+.2f}) m" if r.stance else ""
     what = f"placed {', '.join(r.objects_placed)}" if r.success else f"failed: {r.reason}"
     print(
-        f"grasp {r.index + 1:2d}  {r.arm:5s} at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m{where}  "
+        f"grasp {r.index + 1:2d}  {r.mode:15s}  {r.arm:5s} at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m"
+        f"{where}  "
         f"{'success' if r.success else 'FAILURE':7s}  {what}  "
         f"(phase {r.phase_reached}, {r.duration_s:.1f} s, t = {r.sim_time_s:.0f} s)",
         flush=True,
@@ -84,11 +107,26 @@ def _print_look(look: Look) -> None:
 def run(args: argparse.Namespace) -> int:
     from affordgrasp.experiments import EpisodeConfig
 
-    print(f"episode: seed {args.seed}, mode {args.mode}, policy {args.policy}", flush=True)
+    operator: Any = args.operator or "default"
+    if operator == "terminal":
+        from affordgrasp.commands._terminal import TerminalOperator
+
+        looks = Path(args.looks) if args.looks else Path(args.out).parent / "looks"
+        terminal = TerminalOperator(pictures=looks)
+
+        def operator(cell: object, seed: int) -> TerminalOperator:
+            return terminal
+
+    print(
+        f"episode: seed {args.seed}, mode {args.mode}, policy {args.policy}, operator "
+        f"{args.operator or ('policy' if args.mode == 'autonomous' else 'scripted')}",
+        flush=True,
+    )
     result = run_episode(
         seed=args.seed,
         mode=args.mode,
         policy=args.policy,
+        operator=operator,
         objects=args.objects,
         config=EpisodeConfig(
             n_objects=args.n_objects, object_set=args.object_set, mobile=args.mobile

@@ -18,13 +18,13 @@ import numpy as np
 
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.geometry import BoxSpec
+from affordgrasp.loop._loop import ONLY_FLAT_PARTS
 from affordgrasp.perception import Segmentation
 from affordgrasp.selection import FLAT_PART, is_executable
 
 __all__ = ["NO_AFFORDANCE", "ONLY_FLAT_PARTS", "only_flat_parts", "refusal_kinds", "what_is_left"]
 
 NO_AFFORDANCE = "no grasp affordance was found on it"
-ONLY_FLAT_PARTS = "only flat parts beyond the hand are left"
 
 _PER_ARM = re.compile(r"(?:^|; )(?:right|left): ")
 _NOISE = (

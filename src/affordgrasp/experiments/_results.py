@@ -25,6 +25,8 @@ class GraspRecord:
         stance: [x, y, yaw] (m, m, rad, odometry frame) of the platform when the grasp was
             taken from another stance than the start one, else None; the affordance's
             ``labels`` are then in that platform's frame.
+        mode: The operational mode it was decided in.
+        by: Who chose it: "policy", "operator" (an affordance by id) or "line" (a manual line).
     """
 
     index: int
@@ -39,6 +41,8 @@ class GraspRecord:
     robot_detail: str | None = None
     held_reach: tuple[float, float] | None = None
     stance: list[float] | None = None
+    mode: str = "autonomous"
+    by: str = "policy"
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -61,7 +65,9 @@ class EpisodeResult:
     ``pulls`` lists the objects pulled away from a wall (beyond the paper; not grasp executions).
     ``left``: when objects remain, each segment of the robot's last look with the refusals of
     its grasp candidates (``what_is_left``); ``pull_note`` says why no pull followed when the
-    episode ended with no reachable affordance.
+    episode ended with no reachable affordance. ``mode`` is the mode the episode started in;
+    ``events`` is the operator's log (``LoopEvent.to_dict``: choices, lines, clears, switches,
+    stops, aborts, refusals, executions and pulls, with their times).
     """
 
     mode: str
@@ -81,6 +87,7 @@ class EpisodeResult:
     left: list[dict[str, Any]] = field(default_factory=list)
     pull_note: str | None = None
     object_set: str = "full"
+    events: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -101,4 +108,5 @@ class EpisodeResult:
             "pulls": self.pulls,
             "left": self.left,
             "pull_note": self.pull_note,
+            "events": self.events,
         }

@@ -338,6 +338,19 @@ class Cell:
             )
         return tuple(out)
 
+    def object_points(self, i: int) -> NDArray[np.float64]:
+        """(N, 3) points on object ``i``'s collision geometry now (mesh vertices, primitives'
+        sample points), robot frame: ground truth, for referees and scripted operators only."""
+        return np.vstack([self._geom_points(g) for g in self._geoms_of[i]])
+
+    def object_of_geom(self) -> NDArray[np.int64]:
+        """(ngeom,) the object index of each geom, -1 for geoms of no object: ground truth, to
+        read a segmentation render (scripted operators only)."""
+        out = np.full(self.model.ngeom, -1, dtype=np.int64)
+        for i, geoms in enumerate(self._geoms_of):
+            out[geoms] = i
+        return out
+
     def object_index(self, name: str) -> int:
         """Index of the object called ``name`` in :attr:`objects`."""
         for i, o in enumerate(self.objects):

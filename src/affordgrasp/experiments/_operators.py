@@ -1,0 +1,262 @@
+"""Scripted operators for batch runs of the manual and semi-autonomous modes.
+
+They stand in for a person at the console, so they may read simulator ground truth where a
+person reads the scene with their eyes and understanding: which pixels and points belong to
+which object, and what lies on top of what. They live here, beside the referee, never on the
+robot side; the robot loop sees only their decisions. Each says below what it sees, what it
+knows and how it errs.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from affordgrasp.affordances import GraspAffordance
+from affordgrasp.errors import InputError
+from affordgrasp.loop import (
+    Choose,
+    Clear,
+    Decision,
+    DrawLine,
+    LoopEvent,
+    Offer,
+    Stop,
+    SwitchMode,
+)
+
+__all__ = ["ScriptedOperator"]
+
+
+class ScriptedOperator:
+    """A careful operator, scripted: draws lines in the manual mode, chooses ids in the
+    semi-autonomous mode, and never interrupts the autonomous mode nor aborts.
+
+    **Manual mode (paper step II).** It sees the look's camera image as a person does, with
+    the objects told apart: a segmentation render of the head camera at the look (ground
+    truth). It takes the topmost visible object in the box first (the highest top, from ground
+    truth), as a person clears a pile from the top, and draws a straight line along that
+    object's visible extent: through its visible pixel nearest their centroid, along the
+    pixels' first principal axis, over ``line_fraction`` of their extent (at most
+    ``max_line_px``); a retry on the same object draws over another part of it, a quarter of
+    its extent to either side. Both ends get Gaussian pixel noise (``pixel_noise``). After
+    ``max_tries`` failed executions on one object it moves on to the next; when every visible
+    object has failed so often, it stops.
+
+    **Semi-autonomous mode (paper step IV), an expert model.** It sees the labelled
+    affordances, green and red, and knows from ground truth on which object each green one lies
+    (the object seen in the segmentation render around the grasp centre's pixel, ``window``
+    pixels either way) and which objects have nothing above them. It chooses a green grasp on
+    the highest free object, the one nearest that object's centre of mass across the closing
+    direction, so the object does not tip out of the hand; objects it failed on ``max_tries``
+    times come last. With probability ``error_rate`` it errs: it chooses a green affordance at
+    random instead. When no affordance is green it clears once and looks again, and stops if
+    still none is.
+
+    Args:
+        cell: The simulated cell (ground truth).
+        seed: Seeds the pixel noise and the errors.
+        error_rate: Probability of a random green choice in the semi-autonomous mode.
+        pixel_noise: Standard deviation of a line's end points, pixels.
+        max_tries: Failed executions on one object before it is tried last (or given up).
+    """
+
+    def __init__(
+        self,
+        cell: Any,
+        *,
+        seed: int = 0,
+        error_rate: float = 0.1,
+        pixel_noise: float = 2.0,
+        max_tries: int = 3,
+        line_fraction: float = 0.6,
+        max_line_px: float = 60.0,
+        window: int = 3,
+        min_pixels: int = 150,
+    ) -> None:
+        if not 0.0 <= error_rate <= 1.0:
+            raise InputError(f"error_rate must be in [0, 1], got {error_rate}")
+        if pixel_noise < 0 or max_tries < 1:
+            raise InputError("pixel_noise must be >= 0 and max_tries >= 1")
+        self.cell = cell
+        self.rng = np.random.default_rng(seed)
+        self.error_rate = error_rate
+        self.pixel_noise = pixel_noise
+        self.max_tries = max_tries
+        self.line_fraction = line_fraction
+        self.max_line_px = max_line_px
+        self.window = window
+        self.min_pixels = min_pixels
+        self.failures: Counter[int] = Counter()  # object index -> failed executions on it
+        self._target: int | None = None  # the object of the last decision
+        self._cleared = False
+        self._camera: Any = None
+
+    def __repr__(self) -> str:
+        return f"ScriptedOperator(error_rate={self.error_rate}, pixel_noise={self.pixel_noise})"
+
+    # --- the Operator protocol ----------------------------------------------------------------
+
+    def decide(self, offer: Offer) -> Decision:
+        if offer.mode == "manual":
+            return self._line(offer)
+        return self._choose(offer)
+
+    def interrupt(self, offer: Offer) -> SwitchMode | Stop | None:
+        return None
+
+    def should_abort(self) -> bool:
+        return False
+
+    def notify(self, event: LoopEvent) -> None:
+        if event.kind == "refused" and self._target is not None:
+            self.failures[self._target] += 1  # its line gave no grasp: draw elsewhere
+            self._target = None
+        if event.kind == "execution" and self._target is not None:
+            if not event.detail.startswith("placed"):
+                self.failures[self._target] += 1
+            self._target = None
+
+    # --- ground truth ---------------------------------------------------------------------
+
+    def _in_box(self) -> list[int]:
+        return [i for i, s in enumerate(self.cell.object_states()) if s.in_box]
+
+    def _tops(self) -> dict[int, float]:
+        states = self.cell.object_states()
+        return {i: float(states[i].aabb_max[2]) for i in self._in_box()}
+
+    def _object_image(self, offer: Offer) -> NDArray[np.int64]:
+        """(H, W) the object index seen at each pixel of the look's camera, -1 elsewhere."""
+        from affordgrasp.sim.camera import RGBDCamera
+
+        if self._camera is None:
+            w, h = offer.frame.intrinsics.width, offer.frame.intrinsics.height
+            self._camera = RGBDCamera(
+                self.cell.model, self.cell.camera, width=w, height=h, colour=False
+            )
+        geoms = self._camera.render_segmentation(self.cell.data)
+        owner = self.cell.object_of_geom()
+        out: NDArray[np.int64] = np.where(geoms >= 0, owner[np.maximum(geoms, 0)], -1)
+        return out
+
+    def _object_pixels(self, offer: Offer) -> dict[int, NDArray[np.float64]]:
+        """Object index -> (K, 2) its visible (u, v) pixels in the look's camera image."""
+        objects = self._object_image(offer)
+        out = {}
+        for i in self._in_box():
+            v, u = np.nonzero(objects == i)
+            if len(u) >= self.min_pixels:
+                out[i] = np.column_stack([u, v]).astype(np.float64)
+        return out
+
+    # --- manual: a line along the topmost object ------------------------------------------
+
+    def _line(self, offer: Offer) -> Decision:
+        pixels = self._object_pixels(offer)
+        tops = self._tops()
+        order = sorted(pixels, key=lambda i: (self.failures[i] >= self.max_tries, -tops[i]))
+        if not order or self.failures[order[0]] >= self.max_tries:
+            return Stop("the operator gives up on what is left")
+        i = order[0]
+        uv = pixels[i]
+        centre = uv.mean(axis=0)
+        mid = uv[int(np.argmin(np.linalg.norm(uv - centre, axis=1)))]
+        _, _, vt = np.linalg.svd(uv - centre, full_matrices=False)
+        axis = vt[0]
+        along = (uv - centre) @ axis
+        extent = float(np.ptp(along))
+        # A retry draws over another part of the object: a quarter of its extent to one side,
+        # then to the other, then the middle again.
+        shift = (0.0, -0.25, 0.25)[self.failures[i] % 3] * extent
+        if shift:
+            want = mid + shift * axis
+            mid = uv[int(np.argmin(np.linalg.norm(uv - want, axis=1)))]
+        half = min(self.line_fraction * extent, self.max_line_px) / 2
+        ends = np.array([mid - half * axis, mid + half * axis])
+        ends += self.rng.normal(0.0, self.pixel_noise, ends.shape)
+        self._target = i
+        return DrawLine.of(ends)
+
+    # --- semi-autonomous: the expert's choice ---------------------------------------------
+
+    def _choose(self, offer: Offer) -> Decision:
+        green = [a for a in offer.affordances if a.labels is not None and a.labels.feasible]
+        if not green:
+            if self._cleared:
+                self._cleared = False
+                return Stop("no affordance is green")
+            self._cleared = True
+            return Clear()
+        self._cleared = False
+        on = self._objects_of(offer, green)
+        if self.rng.random() < self.error_rate:
+            a = green[int(self.rng.integers(len(green)))]
+            self._target = on.get(a.id)
+            return Choose(a.id)
+        tops = self._tops()
+        free = self._free(list(tops))
+        states = self.cell.object_states()
+
+        def key(a: GraspAffordance) -> tuple[float, ...]:
+            i = on.get(a.id)
+            if i is None:
+                return (2.0, 1.0, 0.0, 0.0)  # on no object: last
+            com = np.asarray(states[i].com, dtype=np.float64)
+            off = com[:2] - a.position[:2]
+            across = abs(float(off @ a.closing[:2]))  # the object's centre beside the grasp
+            return (
+                float(self.failures[i] >= self.max_tries),
+                float(i not in free),
+                -tops[i],
+                across,
+            )
+
+        a = min(green, key=key)
+        self._target = on.get(a.id)
+        return Choose(a.id)
+
+    def _objects_of(self, offer: Offer, affordances: list[GraspAffordance]) -> dict[int, int]:
+        """Affordance id -> the object seen where its grasp centre is in the camera image (the
+        most common object within ``window`` pixels), if any."""
+        objects = self._object_image(offer)
+        h, w = objects.shape
+        T_camera_robot = offer.frame.T_robot_camera.inverse()
+        r = self.window
+        box = set(self._in_box())
+        out = {}
+        for a in affordances:
+            u, v = offer.frame.intrinsics.project(T_camera_robot.apply(a.position[None]))[0]
+            if not (np.isfinite(u) and np.isfinite(v)):
+                continue
+            u0, v0 = round(float(u)), round(float(v))
+            patch = objects[
+                max(v0 - r, 0) : min(v0 + r + 1, h), max(u0 - r, 0) : min(u0 + r + 1, w)
+            ]
+            seen = Counter(int(k) for k in patch.ravel() if k in box)
+            if seen:
+                out[a.id] = seen.most_common(1)[0][0]
+        return out
+
+    def _free(self, idx: list[int]) -> set[int]:
+        """The objects with no other object above them: none whose bounding box overlaps theirs
+        across and whose centre of mass is higher than their top less 1 cm."""
+        states = self.cell.object_states()
+        free = set()
+        for i in idx:
+            lo, hi = states[i].aabb_min, states[i].aabb_max
+            covered = any(
+                j != i
+                and states[j].aabb_min[0] < hi[0] - 0.01
+                and states[j].aabb_max[0] > lo[0] + 0.01
+                and states[j].aabb_min[1] < hi[1] - 0.01
+                and states[j].aabb_max[1] > lo[1] + 0.01
+                and states[j].com[2] > hi[2] - 0.01
+                for j in idx
+            )
+            if not covered:
+                free.add(i)
+        return free
