@@ -29,6 +29,7 @@ from affordgrasp.loop import (
     LoopEvent,
     NoAction,
     Offer,
+    PullAction,
     RobotLoop,
     Stop,
     SwitchMode,
@@ -325,3 +326,62 @@ def test_the_terminal_operator_runs_a_short_episode_through_a_pseudo_terminal(
     assert doc["objects_cleared"] == 1 and doc["grasp_executions"] == 1
     assert doc["grasps"][0]["mode"] == "semi-autonomous" and doc["grasps"][0]["by"] == "operator"
     assert [e["kind"] for e in doc["events"]][:2] == ["refused", "choose"]
+
+
+def test_the_robot_loop_needs_neither_the_simulated_cell_nor_the_referee() -> None:
+    """Importing the loop loads no simulated cell, simulated robot, experiment or referee: a
+    real robot's driver runs it against the ``Robot`` protocol alone."""
+    import subprocess
+
+    code = (
+        "import sys, affordgrasp.loop; "
+        "bad = sorted(m for m in sys.modules if m.startswith(('affordgrasp.sim.cell', "
+        "'affordgrasp.sim.sim_robot', 'affordgrasp.experiments'))); print(bad)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "[]", out
+
+
+def test_a_pull_offered_in_the_manual_mode_is_made_when_chosen_and_then_stale(
+    one_bar: Cell1,
+) -> None:
+    """The bar laid 1 cm from the right wall: the manual mode's offer holds the pull the robot
+    would make; choosing its id drags the bar away from the wall, and the same id is stale
+    afterwards."""
+    robot = one_bar.restore()
+    cell = one_bar.cell
+    box = cell.source_box
+    wall_y = box.center[1] - box.size[1] / 2
+    adr = int(cell._qpos_adr[0])  # test set-up: the bar put by hand next to the wall
+    cell.data.qpos[adr : adr + 7] = [
+        box.center[0],
+        wall_y + 0.0325,
+        box.floor_z + 0.025,
+        1,
+        0,
+        0,
+        0,
+    ]
+    mujoco.mj_forward(cell.model, cell.data)
+    robot.wait(1.0)
+    y0 = float(cell.object_states()[0].com[1])
+    op = Scripted([], robot=robot)
+    loop = _loop(one_bar, robot, op, "manual")
+    offer = loop.look()
+    assert len(offer.pulls) == 1, "a bar against a wall should get a pull"
+    pull = offer.pulls[0]
+    assert pull.id not in {a.id for a in offer.affordances}
+    op.script = [Choose(pull.id)]
+    action = loop.decide(offer)
+    assert isinstance(action, PullAction)
+    record = loop.act(action)
+    assert isinstance(record, dict) and record["outcome"] == "pulled", record
+    robot.wait(0.5)
+    assert float(cell.object_states()[0].com[1]) - y0 > 0.01, "the bar should leave the wall"
+    op.script = [Choose(pull.id), Stop()]
+    assert isinstance(loop.decide(offer), Finish)
+    assert f"affordance {pull.id} is stale" in next(
+        e.detail for e in loop.events if e.kind == "refused"
+    )

@@ -7,7 +7,6 @@ import pytest
 
 from affordgrasp.affordances import FeasibilityLabels, GraspAffordance, grasp_frame
 from affordgrasp.errors import InputError
-from affordgrasp.experiments._left import only_flat_parts
 from affordgrasp.geometry import BoxSpec
 from affordgrasp.io import PointCloud
 from affordgrasp.perception import Segmentation
@@ -19,6 +18,7 @@ from affordgrasp.selection import (
     SelectionContext,
     get_policy,
     is_executable,
+    only_flat_parts,
     policy_names,
 )
 from affordgrasp.testing import segmentation_of

@@ -4,7 +4,8 @@ Each look is shown as a table of its affordances (id, position, width, green or 
 picture written to a file (the camera image with the hands drawn on it, and the top view). The
 operator types, one command a line:
 
-- an id: execute that affordance (semi-autonomous mode);
+- an id: execute that affordance (semi-autonomous mode), or make the pull offered with it (an
+  object dragged away from a wall; manual and semi-autonomous modes);
 - ``u1 v1 u2 v2``: a line on the camera image, pixels (manual mode);
 - ``c``: clear the affordances and wait for fresh ones;
 - ``m MODE``: switch to ``manual``, ``semi-autonomous`` or ``autonomous``;
@@ -118,6 +119,12 @@ class TerminalOperator:
                     arm = a.labels.arm or "-"
                 self._say(f"  {a.id:3d}  {x:+.3f}  {y:+.3f}  {z:+.3f}  {a.width * 100:4.1f}cm  "
                           f"{label:5s}  {arm}")  # fmt: skip
+        for p in offer.pulls:
+            x, y, z = p.pull.contact
+            dx, dy, _ = p.pull.direction
+            cm = p.pull.distance * 100
+            self._say(f"  {p.id:3d}  {x:+.3f}  {y:+.3f}  {z:+.3f}  pull {cm:.0f} cm along "
+                      f"({dx:+.2f}, {dy:+.2f}) off a wall with the {p.arm} arm")  # fmt: skip
         self._say(HELP)
 
     # --- the Operator protocol ------------------------------------------------------------

@@ -44,7 +44,9 @@ class ScriptedOperator:
     ``max_line_px``); a retry on the same object draws over another part of it, a quarter of
     its extent to either side. Both ends get Gaussian pixel noise (``pixel_noise``). After
     ``max_tries`` failed executions on one object it moves on to the next; when every visible
-    object has failed so often, it stops.
+    object has failed so often, it takes the pull the robot offers (an object dragged away from
+    a wall, beyond the paper), and forgets the failures, since the pile has changed; with no
+    pull offered, it stops.
 
     **Semi-autonomous mode (paper step IV), an expert model.** It sees the labelled
     affordances, green and red, and knows from ground truth on which object each green one lies
@@ -53,8 +55,8 @@ class ScriptedOperator:
     the highest free object, the one nearest that object's centre of mass across the closing
     direction, so the object does not tip out of the hand; objects it failed on ``max_tries``
     times come last. With probability ``error_rate`` it errs: it chooses a green affordance at
-    random instead. When no affordance is green it clears once and looks again, and stops if
-    still none is.
+    random instead. When no affordance is green it takes the pull the robot offers, if any
+    (beyond the paper), else clears once and looks again, and stops if still none is green.
 
     Args:
         cell: The simulated cell (ground truth).
@@ -160,6 +162,9 @@ class ScriptedOperator:
         tops = self._tops()
         order = sorted(pixels, key=lambda i: (self.failures[i] >= self.max_tries, -tops[i]))
         if not order or self.failures[order[0]] >= self.max_tries:
+            if offer.pulls:  # the robot offers to drag something off a wall: let it
+                self.failures.clear()
+                return Choose(offer.pulls[0].id)
             return Stop("the operator gives up on what is left")
         i = order[0]
         uv = pixels[i]
@@ -185,6 +190,9 @@ class ScriptedOperator:
 
     def _choose(self, offer: Offer) -> Decision:
         green = [a for a in offer.affordances if a.labels is not None and a.labels.feasible]
+        if not green and offer.pulls:
+            self._cleared = False
+            return Choose(offer.pulls[0].id)  # the robot offers to drag something off a wall
         if not green:
             if self._cleared:
                 self._cleared = False

@@ -39,6 +39,7 @@ from affordgrasp.loop._operator import (
     Offer,
     Operator,
     PolicyOperator,
+    PullOffer,
     Stop,
     SwitchMode,
     check_mode,
@@ -52,6 +53,7 @@ from affordgrasp.selection import (
     SelectionPolicy,
     get_policy,
     is_executable,
+    only_flat_parts,
 )
 
 if TYPE_CHECKING:
@@ -302,6 +304,7 @@ class _LookState:
     context: SelectionContext
     obstacles: SeenObstacles | None
     labelled: list[GraspAffordance]
+    pull: tuple[PullAffordance, PullPlan] | None = None  # the offered pull and its plan
 
 
 class RobotLoop:
@@ -470,10 +473,19 @@ class RobotLoop:
             cloud.pixels,
             "robot",
         )
+        pulls: tuple[PullOffer, ...] = ()
+        plan = None
+        none_green = not any(a.labels is not None and is_executable(a) for a in labelled)
+        if self.mode == "manual" or (self.mode == "semi-autonomous" and none_green):
+            if seg is not None and len(self.pulls) < cfg.max_pulls:
+                plan = next_pull(seg, source, self.kinematics, robot, self.pulls, cfg.pull)
+            if plan is not None:
+                pulls = (PullOffer(self._next_id, plan[0], plan[1].arm),)
+                self._next_id += 1
         offer = Offer(
-            self._looks, self.mode, tuple(labelled), seg, frame, cloud_robot, scene, chosen
+            self._looks, self.mode, tuple(labelled), seg, frame, cloud_robot, scene, chosen, pulls
         )
-        self._current = _LookState(offer, todo, lazy, context, obstacles, labelled)
+        self._current = _LookState(offer, todo, lazy, context, obstacles, labelled, plan)
         self._looks += 1
         green = sum(a.labels is not None and is_executable(a) for a in labelled)
         self.log("look", f"look {offer.look}: {len(labelled)} affordances, {green} green")
@@ -525,20 +537,25 @@ class RobotLoop:
         return self._refuse(f"not a decision the loop knows: {d!r}")
 
     def _choose(self, d: Choose) -> Action:
+        s = self._current
+        if not isinstance(d.id, int) or isinstance(d.id, bool):
+            return self._refuse(f"an affordance id is an integer, got {d.id!r}")
+        current = s is not None and d.id >= self._offered_below
+        if current and s is not None and s.pull is not None and s.offer.pulls[0].id == d.id:
+            pull, plan = s.pull
+            self.log("choose", f"pull {d.id} with the {plan.arm} arm")
+            return PullAction(pull, plan)
+        if not current and 0 <= d.id < self._next_id:
+            return self._refuse(
+                f"affordance {d.id} is stale: it was offered before the latest look, clear "
+                "or execution; choose from the current offer"
+            )
         if self.mode != "semi-autonomous":
             return self._refuse(
                 f"choosing an affordance by id is for the semi-autonomous mode, not {self.mode}"
             )
-        s = self._current
-        if not isinstance(d.id, int) or isinstance(d.id, bool):
-            return self._refuse(f"an affordance id is an integer, got {d.id!r}")
-        a = None if s is None or d.id < self._offered_below else s.offer.by_id(d.id)
+        a = s.offer.by_id(d.id) if current and s is not None else None
         if a is None:
-            if 0 <= d.id < self._next_id:
-                return self._refuse(
-                    f"affordance {d.id} is stale: it was offered before the latest "
-                    "look or clear; choose from the current offer"
-                )
             return self._refuse(f"no affordance has id {d.id}")
         if a.labels is None or not a.labels.feasible or a.labels.arm is None:
             why = "unlabelled" if a.labels is None else (a.labels.reason or "not reachable")
@@ -608,8 +625,6 @@ class RobotLoop:
                 assert moved.in_base.labels is not None and moved.in_base.labels.arm is not None
                 arm = moved.in_base.labels.arm
                 return GraspAction(moved.affordance, arm, self.mode, "policy", stance=moved)
-        from affordgrasp.experiments._left import only_flat_parts
-
         skipped = getattr(self.policy, "skipped", None)
         if skipped is not None and only_flat_parts(
             s.labelled, skipped(s.labelled, s.context), seg, cfg.pipeline.extractor.min_points
@@ -647,6 +662,7 @@ class RobotLoop:
             if report.aborted:
                 self.log("abort", f"pull aborted in {report.phase_reached}")
             self.log("pull", f"{report.outcome_hint} with the {action.plan.arm} arm")
+            self._offered_below = self._next_id  # what was offered is stale after a pull
             return record
         out = self._execute(action)
         self.executions += 1
@@ -657,8 +673,7 @@ class RobotLoop:
         if out.outcome == "aborted":
             self.log("abort", f"aborted in {out.phase_reached}")
         self.log("execution", f"{out.outcome}" + (f": {out.reason}" if out.reason else ""))
-        self._current = None  # what was offered is stale after an execution
-        self._offered_below = self._next_id
+        self._offered_below = self._next_id  # what was offered is stale after an execution
         return out
 
     def _execute(self, action: GraspAction) -> GraspOutcome:

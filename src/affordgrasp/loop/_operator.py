@@ -17,7 +17,7 @@ from typing import Literal, Protocol, get_args
 import numpy as np
 from numpy.typing import NDArray
 
-from affordgrasp.affordances import GraspAffordance
+from affordgrasp.affordances import GraspAffordance, PullAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.io import PointCloud, SceneSpec
 from affordgrasp.perception import Segmentation
@@ -36,7 +36,8 @@ def check_mode(mode: str) -> Mode:
 
 @dataclass(frozen=True)
 class Choose:
-    """Semi-autonomous (step IV): execute the offered affordance with this ``id``."""
+    """Semi-autonomous (step IV): execute the offered affordance with this ``id``; in the
+    manual and semi-autonomous modes, also an offered pull (``Offer.pulls``)."""
 
     id: int
 
@@ -76,6 +77,16 @@ Decision = Choose | DrawLine | Clear | SwitchMode | Stop
 
 
 @dataclass(frozen=True)
+class PullOffer:
+    """A pull the robot can make (beyond the paper), offered to the operator by ``id``: press
+    on an object lying against a wall and drag it away (``PullAffordance``), with ``arm``."""
+
+    id: int
+    pull: PullAffordance
+    arm: str
+
+
+@dataclass(frozen=True)
 class Offer:
     """What the operator is shown at one decision: the look and its affordances.
 
@@ -91,6 +102,9 @@ class Offer:
         cloud_robot: That frame's points in the robot frame, with their pixels (for a line).
         scene: Camera and known box (for drawing the hands on the image).
         chosen: In the autonomous mode, what the policy takes (None: nothing it accepts).
+        pulls: Beyond the paper, in the manual mode always and in the semi-autonomous mode
+            when no affordance is green: the pull the robot would make next, if it can, to
+            choose by its id like an affordance.
     """
 
     look: int
@@ -101,6 +115,7 @@ class Offer:
     cloud_robot: PointCloud
     scene: SceneSpec
     chosen: GraspAffordance | None = None
+    pulls: tuple[PullOffer, ...] = ()
 
     def by_id(self, id_: int) -> GraspAffordance | None:
         return next((a for a in self.affordances if a.id == id_), None)

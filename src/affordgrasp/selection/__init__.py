@@ -10,6 +10,7 @@ from affordgrasp.selection._policies import (
     SelectionPolicy,
     get_policy,
     is_executable,
+    only_flat_parts,
     policy_names,
     register_policy,
 )
@@ -24,6 +25,7 @@ __all__ = [
     "SelectionPolicy",
     "get_policy",
     "is_executable",
+    "only_flat_parts",
     "policy_names",
     "register_policy",
 ]

@@ -481,3 +481,23 @@ def thorough() -> ClearanceAware:
 register_policy("highest", HighestFirst)
 register_policy("clearance", ClearanceAware)
 register_policy("thorough", thorough)
+
+
+def only_flat_parts(
+    affordances: Sequence[GraspAffordance],
+    skipped: Sequence[tuple[GraspAffordance, str]],
+    segmentation: Segmentation | None,
+    min_points: int,
+) -> bool:
+    """Whether what the robot sees is only flat parts beyond its hand: there is at least one
+    affordance, the policy skipped every one as a flat part (its reason starts with
+    ``FLAT_PART``), and no segment of ``min_points`` points or more is without an affordance
+    (an object the extractors found no grasp on is not known to be flat)."""
+    if segmentation is None or not affordances:
+        return False
+    flat = {id(a) for a, why in skipped if why.startswith(FLAT_PART)}
+    if any(id(a) not in flat for a in affordances):
+        return False
+    grasped = {int(k) for a in affordances for k in a.segments}
+    sizes = [len(idx) for idx in segmentation.segment_indices()]
+    return all(k in grasped for k, n in enumerate(sizes) if n >= min_points)
