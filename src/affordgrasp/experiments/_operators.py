@@ -43,7 +43,9 @@ class ScriptedOperator:
     pixels' first principal axis, over ``line_fraction`` of their extent (at most
     ``max_line_px``); a retry on the same object draws over another part of it, a quarter of
     its extent to either side. Both ends get Gaussian pixel noise (``pixel_noise``). After
-    ``max_tries`` failed executions on one object it moves on to the next; when every visible
+    ``max_tries`` failed executions on one object it moves on to the next, and at once when the
+    robot answers that it cannot take the grasp at all (it reads the robot's account of each
+    execution, as a person at the console does); when every visible
     object has failed so often, it takes the pull the robot offers (an object dragged away from
     a wall, beyond the paper), and forgets the failures, since the pile has changed; with no
     pull offered, it stops.
@@ -52,8 +54,8 @@ class ScriptedOperator:
     affordances, green and red, and knows from ground truth on which object each green one lies
     (the object seen in the segmentation render around the grasp centre's pixel, ``window``
     pixels either way) and which objects have nothing above them. It chooses a green grasp on
-    the highest free object, the one nearest that object's centre of mass across the closing
-    direction, so the object does not tip out of the hand; objects it failed on ``max_tries``
+    the highest free object, the one nearest that object's centre of mass (horizontally), so
+    the object does not tip out of the hand; objects it failed on ``max_tries``
     times come last. With probability ``error_rate`` it errs: it chooses a green affordance at
     random instead. When no affordance is green it takes the pull the robot offers, if any
     (beyond the paper), else clears once and looks again, and stops if still none is green.
@@ -118,7 +120,11 @@ class ScriptedOperator:
             self.failures[self._target] += 1  # its line gave no grasp: draw elsewhere
             self._target = None
         if event.kind == "execution" and self._target is not None:
-            if not event.detail.startswith("placed"):
+            if "cannot take the grasp" in event.detail:
+                # The robot said at once that it cannot: another spot on the same object, by
+                # the same walls, would fare no better until the pile changes.
+                self.failures[self._target] = max(self.failures[self._target], self.max_tries)
+            elif not event.detail.startswith("placed"):
                 self.failures[self._target] += 1
             self._target = None
 
@@ -214,14 +220,8 @@ class ScriptedOperator:
             if i is None:
                 return (2.0, 1.0, 0.0, 0.0)  # on no object: last
             com = np.asarray(states[i].com, dtype=np.float64)
-            off = com[:2] - a.position[:2]
-            across = abs(float(off @ a.closing[:2]))  # the object's centre beside the grasp
-            return (
-                float(self.failures[i] >= self.max_tries),
-                float(i not in free),
-                -tops[i],
-                across,
-            )
+            off = float(np.linalg.norm(com[:2] - a.position[:2]))  # the lever it would tip by
+            return (float(self.failures[i] >= self.max_tries), float(i not in free), -tops[i], off)
 
         a = min(green, key=key)
         self._target = on.get(a.id)

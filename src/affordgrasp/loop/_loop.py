@@ -672,7 +672,10 @@ class RobotLoop:
             self.memory.record_grasp(action.affordance, out.reason or "failed", seg)
         if out.outcome == "aborted":
             self.log("abort", f"aborted in {out.phase_reached}")
-        self.log("execution", f"{out.outcome}" + (f": {out.reason}" if out.reason else ""))
+        said = (f": {out.reason}" if out.reason else "") + (
+            f" ({out.detail})" if out.detail else ""
+        )
+        self.log("execution", f"{out.outcome}{said}")
         self._offered_below = self._next_id  # what was offered is stale after an execution
         return out
 
