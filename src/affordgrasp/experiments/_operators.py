@@ -46,9 +46,9 @@ class ScriptedOperator:
     ``max_tries`` failed executions on one object it moves on to the next, and at once when the
     robot answers that it cannot take the grasp at all (it reads the robot's account of each
     execution, as a person at the console does); when every visible
-    object has failed so often, it takes the pull the robot offers (an object dragged away from
-    a wall, beyond the paper), and forgets the failures, since the pile has changed; with no
-    pull offered, it stops.
+    object has failed so often, it stops. The pull the robot offers (an object dragged away from
+    a wall, beyond the paper) it takes when the pull is on an object it has given up on for
+    now (it forgets that object's failures, since it moves), or when it has given up on all.
 
     **Semi-autonomous mode (paper step IV), an expert model.** It sees the labelled
     affordances, green and red, and knows from ground truth on which object each green one lies
@@ -167,10 +167,18 @@ class ScriptedOperator:
         pixels = self._object_pixels(offer)
         tops = self._tops()
         order = sorted(pixels, key=lambda i: (self.failures[i] >= self.max_tries, -tops[i]))
-        if not order or self.failures[order[0]] >= self.max_tries:
-            if offer.pulls:  # the robot offers to drag something off a wall: let it
-                self.failures.clear()
+        if offer.pulls:
+            # The robot offers to drag something off a wall: taken when it is an object the
+            # operator has given up on for now, or when every object is given up on.
+            pulled = self._object_at(offer, self._object_image(offer), offer.pulls[0].pull.contact)
+            stuck = not order or self.failures[order[0]] >= self.max_tries
+            if stuck or (pulled is not None and self.failures[pulled] >= self.max_tries):
+                if pulled is not None:
+                    self.failures[pulled] = 0
+                else:
+                    self.failures.clear()
                 return Choose(offer.pulls[0].id)
+        if not order or self.failures[order[0]] >= self.max_tries:
             return Stop("the operator gives up on what is left")
         i = order[0]
         uv = pixels[i]
@@ -228,26 +236,30 @@ class ScriptedOperator:
         return Choose(a.id)
 
     def _objects_of(self, offer: Offer, affordances: list[GraspAffordance]) -> dict[int, int]:
-        """Affordance id -> the object seen where its grasp centre is in the camera image (the
-        most common object within ``window`` pixels), if any."""
+        """Affordance id -> the object seen where its grasp centre is in the camera image."""
         objects = self._object_image(offer)
-        h, w = objects.shape
-        T_camera_robot = offer.frame.T_robot_camera.inverse()
-        r = self.window
-        box = set(self._in_box())
         out = {}
         for a in affordances:
-            u, v = offer.frame.intrinsics.project(T_camera_robot.apply(a.position[None]))[0]
-            if not (np.isfinite(u) and np.isfinite(v)):
-                continue
-            u0, v0 = round(float(u)), round(float(v))
-            patch = objects[
-                max(v0 - r, 0) : min(v0 + r + 1, h), max(u0 - r, 0) : min(u0 + r + 1, w)
-            ]
-            seen = Counter(int(k) for k in patch.ravel() if k in box)
-            if seen:
-                out[a.id] = seen.most_common(1)[0][0]
+            i = self._object_at(offer, objects, a.position)
+            if i is not None:
+                out[a.id] = i
         return out
+
+    def _object_at(
+        self, offer: Offer, objects: NDArray[np.int64], point: NDArray[np.float64]
+    ) -> int | None:
+        """The object seen where ``point`` (robot frame) is in the camera image (the most
+        common object in the box within ``window`` pixels), if any."""
+        h, w = objects.shape
+        T_camera_robot = offer.frame.T_robot_camera.inverse()
+        u, v = offer.frame.intrinsics.project(T_camera_robot.apply(np.asarray(point)[None]))[0]
+        if not (np.isfinite(u) and np.isfinite(v)):
+            return None
+        u0, v0, r = round(float(u)), round(float(v)), self.window
+        patch = objects[max(v0 - r, 0) : min(v0 + r + 1, h), max(u0 - r, 0) : min(u0 + r + 1, w)]
+        box = set(self._in_box())
+        seen = Counter(int(k) for k in patch.ravel() if k in box)
+        return seen.most_common(1)[0][0] if seen else None
 
     def _free(self, idx: list[int]) -> set[int]:
         """The objects with no other object above them: none whose bounding box overlaps theirs
