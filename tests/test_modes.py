@@ -385,3 +385,38 @@ def test_a_pull_offered_in_the_manual_mode_is_made_when_chosen_and_then_stale(
     assert f"affordance {pull.id} is stale" in next(
         e.detail for e in loop.events if e.kind == "refused"
     )
+
+
+def test_the_scripted_expert_chooses_a_green_grasp_on_the_bar_lying_on_top(bar: str) -> None:
+    """Two bars crossed, one lying on the other: the scripted semi-autonomous expert (no errors)
+    chooses a green grasp on the upper bar, near its middle, though the lower bar has green
+    grasps too."""
+    specs = [load_object(bar).renamed(f"user{i}_bar") for i in range(2)]
+    cell, _ = build_scene(specs, seed=np.random.default_rng(5), config=CellConfig(robot=True))
+    box = cell.source_box
+    x, y, floor = box.center[0], box.center[1], box.floor_z
+    turned = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]  # 90° about the vertical
+    for k, pose in enumerate(
+        ([x, y, floor + 0.0235, 1, 0, 0, 0], [x, y, floor + 0.07, *turned])
+    ):  # test set-up: the bars put by hand
+        adr = int(cell._qpos_adr[k])
+        cell.data.qpos[adr : adr + 7] = pose
+    mujoco.mj_forward(cell.model, cell.data)
+    robot = SimRobot(cell, camera_noise_seed=5)
+    robot.wait(1.0)
+    states = cell.object_states()
+    upper = int(np.argmax([s.com[2] for s in states]))
+    assert states[upper].com[2] - states[1 - upper].com[2] > 0.03, "one bar should lie on the other"
+    boxes = {"source": cell.source_box, "target": cell.target_box}
+    operator = ScriptedOperator(cell, seed=0, error_rate=0.0)
+    loop = RobotLoop(robot, ArmKinematics(boxes), boxes, operator=operator, mode="semi-autonomous")
+    offer = loop.look()
+    green = _green(offer)
+    below = [a for a in green if a.position[2] < states[upper].aabb_min[2]]
+    assert below, "the lower bar should have green grasps too"
+    decision = operator.decide(offer)
+    assert isinstance(decision, Choose)
+    chosen = offer.by_id(decision.id)
+    assert chosen is not None and any(chosen is a for a in green)
+    assert chosen.position[2] > states[upper].aabb_min[2], "a grasp on the upper bar"
+    assert np.linalg.norm(chosen.position[:2] - states[upper].com[:2]) < 0.05
