@@ -186,3 +186,46 @@ def test_an_emptied_box_leaves_nothing_to_explain(tmp_path: Path, easy_object: s
     result = run_episode(seed=3, objects=[easy_object], config=EpisodeConfig(n_objects=1))
     assert result.objects_cleared == 1
     assert result.left == [] and result.pull_note is None
+
+
+def test_the_idle_arm_parked_for_a_left_grasp_comes_back_without_touching_the_target_box(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Seed 5: the first grasp is the left arm's, and the right arm parks out of its way, then
+    comes back home past the target box. It never presses on the target box or its table
+    (with the servos' lag the way home cut into the box's wall at 584 N)."""
+    import mujoco
+    import numpy as np
+
+    from affordgrasp.sim import sim_robot
+
+    seen: dict[str, float] = {"force": 0.0, "parked": np.inf}
+    init = sim_robot.SimRobot.__init__
+
+    def observed(self: Any, *args: Any, **kwargs: Any) -> None:
+        init(self, *args, **kwargs)
+        m = self.model
+        body = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(b)) or "" for b in m.geom_bodyid]
+        geom = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+        target = np.array([g.startswith("cell/target_box") for g in geom])
+        robot = np.array([b.startswith("armar6/") for b in body])
+        f6 = np.zeros(6)
+
+        def watch(r: Any) -> None:  # ground truth, for the test's eyes only
+            seen["parked"] = min(
+                seen["parked"], float(np.max(np.abs(r.arm_joint_positions("right"))))
+            )
+            d = r.data
+            for i in range(d.ncon):
+                g1, g2 = d.contact[i].geom1, d.contact[i].geom2
+                if (robot[g1] and target[g2]) or (robot[g2] and target[g1]):
+                    mujoco.mj_contactForce(m, d, i, f6)
+                    seen["force"] = max(seen["force"], abs(float(f6[0])))
+
+        self.add_tick_callback(watch)
+
+    monkeypatch.setattr(sim_robot.SimRobot, "__init__", observed)
+    result = run_episode(seed=5, config=EpisodeConfig(max_failures=1))
+    assert result.grasps[0].arm == "left"
+    assert seen["parked"] < 0.05, "the right arm should have parked for the left grasp"
+    assert seen["force"] < 50.0, f"the robot pressed on the target box with {seen['force']:.0f} N"

@@ -91,8 +91,10 @@ class ExecutorConfig:
         park_other_arm: When the idle arm is in the way of the grasp, lift or transport, move
             it to its park pose (``ArmKinematics.park``) first and back at the end: at home
             each hand is in the other arm's way over the boxes.
-        idle_joint_speed: Peak joint speed of the idle arm's park moves, rad/s (no payload,
-            away from the boxes).
+        idle_joint_speed: Peak joint speed of the idle arm's park moves, rad/s (no payload).
+        idle_max_lag: The idle arm's reference waits while the arm lags it by more than this
+            on any joint, rad: its way home from the park pose passes the target box, and a
+            lagging servo cuts the planned path's corners into the box's wall.
         motion_clearance: Joint-space moves keep this far from the robot and the known boxes
             away from their end points, m: the servos lag and cut corners at speed.
         phase_timeouts: Longest time each phase may take, s (name -> s).
@@ -127,6 +129,7 @@ class ExecutorConfig:
     path_tolerance: float = 0.01
     park_other_arm: bool = True
     idle_joint_speed: float = 2.5
+    idle_max_lag: float = 0.04
     motion_clearance: float = 0.015
     phase_timeouts: Mapping[str, float] = field(
         default_factory=lambda: {
@@ -156,6 +159,7 @@ class ExecutorConfig:
             "release_time",
             "joint_tolerance",
             "idle_joint_speed",
+            "idle_max_lag",
             "drag_speed",
             "drag_force",
             "press_force",

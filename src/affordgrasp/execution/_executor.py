@@ -521,8 +521,15 @@ class GraspExecutor:
         run.allow(traj.duration)
         t = 0.0
         dt = self.config.control_dt
+        lag = self.config.idle_max_lag
         while t < traj.duration + 0.3:
-            t += dt
+            # The reference waits while the arm lags it by more than ``idle_max_lag``: a servo
+            # that lags cuts corners off the planned path, into what the path went around.
+            behind = np.max(np.abs(self.robot.arm_joint_positions(run.other) - traj.at(t)))
+            if behind < lag or t >= traj.duration:
+                t += dt
+            else:
+                run.allow(traj.duration - t)
             self.robot.set_arm_targets(run.other, traj.at(t))
             run.tick(q_hold)
 

@@ -29,6 +29,7 @@ from affordgrasp.execution._kinematics import ArmKinematics, rotation_angle
 from affordgrasp.execution._placing import find_place_poses, top_down_rotations
 from affordgrasp.execution._report import FailureCode, PhaseFailure
 from affordgrasp.execution._seen import SeenObstacles
+from affordgrasp.execution._selfmodel import MAX_EXTRA_CLEARANCE
 from affordgrasp.execution._trajectory import (
     MIN_JERK_PEAK,
     Trajectory,
@@ -56,6 +57,11 @@ def placing_demonstration(n: int = 200) -> NDArray[np.float64]:
     y = -0.6 * carry
     z = -0.05 * carry + 0.12 * np.sin(np.pi * s) ** 2
     return np.stack([x, y, z], axis=1)
+
+
+# How far the idle arm's moves keep from the robot and the boxes away from their end points, m:
+# the most the self-model checks (MAX_EXTRA_CLEARANCE).
+IDLE_CLEARANCE = MAX_EXTRA_CLEARANCE
 
 
 @dataclass(frozen=True, eq=False)
@@ -593,9 +599,11 @@ class MotionPlanner:
         what: str,
     ) -> Trajectory:
         """A collision-free joint-space move of the idle ``arm`` (nothing in its hand, the
-        working arm still at ``q_other``), at ``idle_joint_speed`` (at least 0.5 s)."""
+        working arm still at ``q_other``), at ``idle_joint_speed`` (at least 0.5 s), keeping
+        ``IDLE_CLEARANCE`` from everything away from its end points: the idle arm has no guard
+        of its own, and its way between home and the park pose passes the target box."""
         waypoints = self.kinematics.plan_joint_path(
-            arm, q_from, q_to, q_other=q_other, clearance=self.config.motion_clearance
+            arm, q_from, q_to, q_other=q_other, clearance=IDLE_CLEARANCE
         )
         if waypoints is None:
             raise PhaseFailure("unreachable", f"{what}: no collision-free joint path")
