@@ -17,9 +17,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "run",
         help="clear a box in the simulated cell and judge every grasp execution",
-        description="Build a seeded cell, then look, select, execute and judge until the box "
-        "is empty, 10 grasps failed, 10 minutes of simulated time passed or no reachable "
-        "affordance remains.",
+        description="Build a seeded cell, then look, decide (the operator in the manual and "
+        "semi-autonomous modes, the policy in the autonomous one), execute and judge until the "
+        "box is empty, 10 grasps failed, 10 minutes of simulated time passed, the operator "
+        "stops or no reachable affordance remains.",
     )
     p.add_argument(
         "--mode",
