@@ -70,9 +70,11 @@ class LoopConfig:
         frames_per_look: Camera frames the temporal filter sees before each decision.
         frame_interval_s: Robot time between two frames of a look, s.
         pipeline: Perception and affordance settings.
-        max_pulls: Beyond the paper, autonomous mode: when no grasp is left, pull an object
-            lying against a wall away from it (``PullAffordance``) and look again, at most this
-            many times; 0 keeps the paper's protocol. Pulls are not grasp executions.
+        max_pulls: Beyond the paper: pulls of an object lying against a wall away from it
+            (``PullAffordance``), at most this many per run; the autonomous mode pulls when no
+            grasp is left, and the manual and semi-autonomous modes offer the next pull to the
+            operator (``Offer.pulls``). 0 keeps the paper's protocol. Pulls are not grasp
+            executions.
         pull: Which objects get pulls and how far.
         label_all: Label every affordance of an autonomous look (what an operator's view
             shows). False labels lazily when the policy can rank (``SelectionPolicy``): in its
@@ -680,7 +682,7 @@ class RobotLoop:
         return out
 
     def _execute(self, action: GraspAction) -> GraspOutcome:
-        source = self._current.obstacles if self._current is not None else None
+        obstacles = self._current.obstacles if self._current is not None else None
         if action.stance is not None:
             return self._execute_at_stance(action, action.stance)
         t_start = self.robot.time()
@@ -688,7 +690,7 @@ class RobotLoop:
             action.affordance,
             action.arm,
             target_box=self.boxes["target"],
-            obstacles=source,
+            obstacles=obstacles,
             abort=self.operator.should_abort,
             on_phase=self._on_phase,
         )
