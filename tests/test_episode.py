@@ -71,6 +71,8 @@ def test_episode_rules_are_validated() -> None:
         EpisodeConfig(max_sim_time_s=-1)
     with pytest.raises(InputError, match="max_pulls"):
         EpisodeConfig(max_pulls=-1)
+    with pytest.raises(InputError, match="frames_per_look"):
+        EpisodeConfig(frames_per_look=0)
 
 
 def test_the_referee_counts_only_objects_that_reach_the_target_box() -> None:

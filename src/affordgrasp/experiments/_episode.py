@@ -100,15 +100,14 @@ class EpisodeConfig:
     stances: tuple[Stance, ...] = DEFAULT_STANCES
 
     def __post_init__(self) -> None:
-        if self.n_objects < 1 or self.frames_per_look < 1 or self.max_failures < 1:
+        if self.n_objects < 1 or self.max_failures < 1:
             raise InputError(
-                "EpisodeConfig needs n_objects, frames_per_look and max_failures >= 1, got "
-                f"{self.n_objects}, {self.frames_per_look}, {self.max_failures}"
+                "EpisodeConfig needs n_objects and max_failures >= 1, got "
+                f"{self.n_objects}, {self.max_failures}"
             )
-        if self.max_sim_time_s <= 0 or self.frame_interval_s < 0 or self.settle_s < 0:
+        if self.max_sim_time_s <= 0 or self.settle_s < 0:
             raise InputError("EpisodeConfig times must be positive")
-        if self.max_pulls < 0:
-            raise InputError(f"EpisodeConfig.max_pulls must be >= 0, got {self.max_pulls}")
+        self.loop_config()  # the loop's rules check their own fields
         from affordgrasp.sim.objects import OBJECT_SETS
 
         if self.object_set not in OBJECT_SETS:
@@ -157,11 +156,12 @@ def _operator(operator: str | OperatorFactory, mode: str, cell: Any, seed: int) 
         operator = "policy" if mode == "autonomous" else "scripted"
     if operator == "policy":
         return PolicyOperator()
-    if operator == "scripted":
-        from affordgrasp.experiments._operators import ScriptedOperator
+    from affordgrasp.experiments._operators import ScriptedOperator
 
-        return ScriptedOperator(cell, seed=seed)
-    raise InputError(f"unknown operator {operator!r}; choose scripted or policy (or terminal)")
+    return ScriptedOperator(cell, seed=seed)
+
+
+OPERATORS = ("default", "policy", "scripted")
 
 
 def run_episode(
@@ -200,8 +200,11 @@ def run_episode(
 
     first_mode = check_mode(mode)
     get_policy(policy)  # an unknown policy fails before the scene is built
-    if isinstance(operator, str) and operator not in ("default", "policy", "scripted"):
-        _operator(operator, first_mode, None, seed)  # raises: unknown operator
+    if isinstance(operator, str) and operator not in OPERATORS:
+        raise InputError(
+            f"unknown operator {operator!r}; choose one of {', '.join(OPERATORS)} or pass a "
+            "factory (the terminal operator is one: affordgrasp run --operator terminal)"
+        )
     cfg = config if config is not None else EpisodeConfig()
     wall0 = time.perf_counter()
     rng = np.random.default_rng(seed)

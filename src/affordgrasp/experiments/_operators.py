@@ -151,9 +151,9 @@ class ScriptedOperator:
         out: NDArray[np.int64] = np.where(geoms >= 0, owner[np.maximum(geoms, 0)], -1)
         return out
 
-    def _object_pixels(self, offer: Offer) -> dict[int, NDArray[np.float64]]:
-        """Object index -> (K, 2) its visible (u, v) pixels in the look's camera image."""
-        objects = self._object_image(offer)
+    def _object_pixels(self, objects: NDArray[np.int64]) -> dict[int, NDArray[np.float64]]:
+        """Object index -> (K, 2) its visible (u, v) pixels in ``objects`` (the look's object
+        image), for the objects in the box seen on ``min_pixels`` or more."""
         out = {}
         for i in self._in_box():
             v, u = np.nonzero(objects == i)
@@ -164,13 +164,15 @@ class ScriptedOperator:
     # --- manual: a line along the topmost object ------------------------------------------
 
     def _line(self, offer: Offer) -> Decision:
-        pixels = self._object_pixels(offer)
+        objects = self._object_image(offer)
+        pixels = self._object_pixels(objects)
         tops = self._tops()
         order = sorted(pixels, key=lambda i: (self.failures[i] >= self.max_tries, -tops[i]))
         if offer.pulls:
             # The robot offers to drag something off a wall: taken when it is an object the
             # operator has given up on for now, or when every object is given up on.
-            pulled = self._object_at(offer, self._object_image(offer), offer.pulls[0].pull.contact)
+            box = set(self._in_box())
+            pulled = self._object_at(offer, objects, offer.pulls[0].pull.contact, box)
             stuck = not order or self.failures[order[0]] >= self.max_tries
             if stuck or (pulled is not None and self.failures[pulled] >= self.max_tries):
                 if pulled is not None:
@@ -238,18 +240,23 @@ class ScriptedOperator:
     def _objects_of(self, offer: Offer, affordances: list[GraspAffordance]) -> dict[int, int]:
         """Affordance id -> the object seen where its grasp centre is in the camera image."""
         objects = self._object_image(offer)
+        box = set(self._in_box())
         out = {}
         for a in affordances:
-            i = self._object_at(offer, objects, a.position)
+            i = self._object_at(offer, objects, a.position, box)
             if i is not None:
                 out[a.id] = i
         return out
 
     def _object_at(
-        self, offer: Offer, objects: NDArray[np.int64], point: NDArray[np.float64]
+        self,
+        offer: Offer,
+        objects: NDArray[np.int64],
+        point: NDArray[np.float64],
+        box: set[int],
     ) -> int | None:
-        """The object seen where ``point`` (robot frame) is in the camera image (the most
-        common object in the box within ``window`` pixels), if any."""
+        """The object of ``box`` (indices) seen most where ``point`` (robot frame) is in the
+        camera image, within ``window`` pixels, if any."""
         h, w = objects.shape
         T_camera_robot = offer.frame.T_robot_camera.inverse()
         u, v = offer.frame.intrinsics.project(T_camera_robot.apply(np.asarray(point)[None]))[0]
@@ -257,7 +264,6 @@ class ScriptedOperator:
             return None
         u0, v0, r = round(float(u)), round(float(v)), self.window
         patch = objects[max(v0 - r, 0) : min(v0 + r + 1, h), max(u0 - r, 0) : min(u0 + r + 1, w)]
-        box = set(self._in_box())
         seen = Counter(int(k) for k in patch.ravel() if k in box)
         return seen.most_common(1)[0][0] if seen else None
 
