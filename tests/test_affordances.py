@@ -37,7 +37,15 @@ from affordgrasp.errors import InputError
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.io import PointCloud
 from affordgrasp.perception import Segmentation
-from affordgrasp.testing import Pipe, box_walls, frame_to_cloud, head_camera, kinect_noise, render
+from affordgrasp.testing import (
+    Cuboid,
+    Pipe,
+    box_walls,
+    frame_to_cloud,
+    head_camera,
+    kinect_noise,
+    render,
+)
 
 BOX = BoxSpec(center=(0.6, 0.0, 0.1), size=(0.5, 0.4, 0.2))  # floor at z = 0
 CAMERA = np.array([0.2, 0.0, 1.0])  # above and in front of the box, like the head camera
@@ -695,6 +703,97 @@ def test_extract_affordances_on_a_ray_cast_pipe_closes_across_it(rendered_pipe):
         assert abs(g.closing @ axis) < np.sin(np.radians(5))
         assert np.min(np.linalg.norm(visible - g.position, axis=1)) < 0.02
         assert g.width - CFG.clearance == pytest.approx(0.06, abs=0.01)
+
+
+@dataclass(frozen=True)
+class _RenderedCanal:
+    cloud_robot: PointCloud
+    segmentation: Segmentation
+    line_along: NDArray[np.float64]
+    floor_z: float
+    rim_z: float
+    centre_x: float
+    width: float
+    seen_floor_from: float
+
+
+@pytest.fixture(scope="module")
+def rendered_canal() -> _RenderedCanal:
+    """A cable canal lying open side up in a box (a U profile: a floor strip and two walls,
+    each its own segment as region growing parts them along the creases) with a pipe beside
+    it, ray-cast by the head camera with Kinect noise; the segmentation is the true one."""
+    box = RENDER_BOX
+    cx, floor = 0.62, box.floor_z
+    width, height, wall, length = 0.06, 0.035, 0.004, 0.24
+    side = (width - wall) / 2
+    canal = [
+        Cuboid(center=(cx, 0.0, floor + wall / 2), size=(width, length, wall)),
+        *(
+            Cuboid(center=(cx + s, 0.0, floor + height / 2), size=(wall, length, height))
+            for s in (-side, side)
+        ),
+    ]
+    pipe = Pipe(
+        center=(cx + 0.1, 0.0, floor + 0.025),
+        axis=(0.0, 1.0, 0.0),
+        outer_radius=0.025,
+        inner_radius=0.019,
+        length=0.24,
+    )
+    walls = box_walls(box)
+    intrinsics, T_robot_camera = head_camera(np.asarray(box.center))
+    frame = render([*walls, *canal, pipe], intrinsics, T_robot_camera)
+    frame = frame.with_depth(kinect_noise(frame.depth, np.random.default_rng(1)))
+    cloud = frame_to_cloud(frame, intrinsics)
+    cloud_robot = PointCloud(
+        T_robot_camera.apply(cloud.points), cloud.colors, cloud.pixels, frame="robot"
+    )
+    labels = frame.labels[cloud.pixels[:, 1], cloud.pixels[:, 0]] - len(walls)  # box: < 0
+    keep = labels >= 0
+    seg = Segmentation(
+        cloud=cloud_robot.select(keep),
+        labels=labels[keep].astype(np.int32),
+        normals=np.tile(np.float32([0, 0, 1]), (int(keep.sum()), 1)),
+        curvature=np.zeros(int(keep.sum()), np.float32),
+        camera_position=T_robot_camera.translation,
+    )
+    ends = np.array([[cx, -0.06, floor + wall], [cx, 0.06, floor + wall]])
+    line = intrinsics.project(T_robot_camera.inverse().apply(ends))
+    floor_seen = seg.cloud.points[seg.labels == 0]
+    return _RenderedCanal(
+        cloud_robot, seg, line, floor, floor + height, cx, width, float(floor_seen[:, 0].min())
+    )
+
+
+def test_a_line_along_a_cable_canal_grasps_it_under_its_rims_not_on_its_floor(rendered_canal):
+    """A line drawn down the middle of an open cable canal selects its floor, but the palm
+    cannot pass the walls the fingers close around: the grasp comes straight down, around the
+    whole profile, with its centre just under the rims' top, not down on the canal's floor."""
+    r = rendered_canal
+    g = manual_affordance(r.cloud_robot, r.line_along, box=RENDER_BOX)
+    assert g.position[2] > r.rim_z - CFG.push_depth - 0.006
+    assert g.position[2] > r.floor_z + 0.02
+    assert g.approach[2] < -0.999
+    assert abs(g.closing[0]) > 0.99  # across the canal
+    # Around the floor and the far wall: the near wall is cut off by its shadow on the floor
+    # (the slice's points must be connected), so the width is that of what is seen connected.
+    far_wall = r.centre_x + r.width / 2
+    assert g.position[0] + g.width / 2 > far_wall
+    assert g.width - CFG.clearance == pytest.approx(far_wall - r.seen_floor_from, abs=0.01)
+
+
+def test_a_manual_grasp_carries_the_segments_it_closes_around(rendered_canal):
+    """With the look's segmentation, the grasp from a line carries the segments of the points
+    it closes around (the canal's floor and the far wall; the near wall is cut off by its
+    shadow), none of the pipe beside it; without it, the grasp has no segment."""
+    r = rendered_canal
+    g = manual_affordance(r.cloud_robot, r.line_along, box=RENDER_BOX, segmentation=r.segmentation)
+    assert set(g.segments) == {0, 2}  # the floor (0) and the far wall (2); the pipe is 3
+    assert g.segment in (0, 2)
+    plain = manual_affordance(r.cloud_robot, r.line_along, box=RENDER_BOX)
+    assert plain.segments == (-1,)
+    with pytest.raises(InputError, match="min_share"):
+        manual_affordance(r.cloud_robot, r.line_along, segmentation=r.segmentation, min_share=0)
 
 
 @pytest.mark.parametrize(

@@ -420,3 +420,36 @@ def test_the_scripted_expert_chooses_a_green_grasp_on_the_bar_lying_on_top(bar: 
     assert chosen is not None and any(chosen is a for a in green)
     assert chosen.position[2] > states[upper].aabb_min[2], "a grasp on the upper bar"
     assert np.linalg.norm(chosen.position[:2] - states[upper].com[:2]) < 0.05
+
+
+def test_the_scripted_manual_operator_draws_where_the_hand_has_room_from_the_walls(
+    bar: str,
+) -> None:
+    """A bar lying straight out from the wall nearest the robot, one end 1.5 cm from it: the
+    scripted manual operator (no pixel noise) draws its line over the bar's half away from
+    that wall, not over its middle, and the grasp the line gives carries the bar's segment, so
+    that the motion planner does not take the bar's own points for an obstacle."""
+    spec = load_object(bar).renamed("user0_bar")
+    cell, _ = build_scene([spec], seed=np.random.default_rng(3), config=CellConfig(robot=True))
+    box = cell.source_box
+    near_wall = box.center[0] - box.size[0] / 2
+    middle = np.array([near_wall + 0.015 + 0.1, box.center[1] + 0.05, box.floor_z + 0.0235])
+    adr = int(cell._qpos_adr[0])
+    cell.data.qpos[adr : adr + 7] = [*middle, 1, 0, 0, 0]  # test set-up: the bar put by hand
+    mujoco.mj_forward(cell.model, cell.data)
+    robot = SimRobot(cell, camera_noise_seed=3)
+    robot.wait(0.5)
+    boxes = {"source": cell.source_box, "target": cell.target_box}
+    operator = ScriptedOperator(cell, seed=0, pixel_noise=0.0)
+    loop = RobotLoop(robot, ArmKinematics(boxes), boxes, operator=operator, mode="manual")
+    offer = loop.look()
+    action = loop.decide(offer)
+    assert isinstance(action, GraspAction) and action.by == "line"
+    grasp = action.affordance
+    assert grasp.position[0] - middle[0] > 0.03, "over the half away from the near wall"
+    assert abs(grasp.closing[1]) > 0.9, "closing across the bar"
+    assert offer.segmentation is not None
+    seg = offer.segmentation
+    on_bar = np.linalg.norm(seg.cloud.points[:, :2] - middle[:2], axis=1) < 0.1
+    bar_labels = set(np.unique(seg.labels[on_bar & (seg.labels >= 0)]).tolist())
+    assert grasp.segment in bar_labels, "the grasp carries the bar's segment"

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
 from affordgrasp.affordances._candidates import (
     closing_from_principal_axes,
@@ -19,6 +20,7 @@ from affordgrasp.affordances._types import GraspAffordance
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import BoxSpec
 from affordgrasp.io import PointCloud
+from affordgrasp.perception import Segmentation
 
 
 def _check_line(line_uv: ArrayLike, line_width_px: float) -> NDArray[np.float64]:
@@ -119,6 +121,10 @@ def manual_affordance(
     min_points: int = 10,
     gap: float = 0.01,
     height_band: float = 0.04,
+    segmentation: Segmentation | None = None,
+    segment_tolerance: float = 0.008,
+    min_share: float = 0.05,
+    rim_rise: float = 0.01,
 ) -> GraspAffordance:
     """Step II: the grasp an operator asks for by drawing a line on the camera image.
 
@@ -143,9 +149,21 @@ def manual_affordance(
         gap: Largest gap between neighbouring points across the object, m.
         height_band: Points lower than the selection's top by more than this are not part of
             the object's width, m.
+        segmentation: The look's segmentation, if any: the grasp then carries the segments
+            of the points it closes around (``segment``, and ``parts`` when several), so the
+            motion planner knows which seen points are the object the hand is meant to touch
+            and which are other objects to avoid. Without it ``segment`` is -1 and every seen
+            point is an obstacle.
+        segment_tolerance: A point of the grasp's slice takes the label of the nearest point
+            of ``segmentation`` within this distance, m (about twice its voxel size).
+        min_share: A segment is one of the grasp's when it labels at least this fraction
+            of the slice's labelled points.
+        rim_rise: When the slice's highest points (its rims) would put the grasp centre more
+            than this above the grasp under the middle of the slice, the grasp is taken under
+            the rims, coming straight down, m.
 
     Returns:
-        One affordance with ``source="manual"``, ``segment=-1``.
+        One affordance with ``source="manual"``; ``segment=-1`` without ``segmentation``.
 
     Raises:
         InputError: If the line is malformed, selects fewer than ``min_points`` points, or the
@@ -157,9 +175,16 @@ def manual_affordance(
             f"manual_affordance needs the cloud in the robot frame, got frame "
             f"{cloud_robot.frame!r}; transform it with the scene's T_robot_camera first"
         )
+    if not 0.0 < min_share <= 1.0:
+        raise InputError(f"min_share must be in (0, 1], got {min_share!r}")
     if not isinstance(min_points, int) or min_points < 3:
         raise InputError(f"min_points must be an integer >= 3, got {min_points!r}")
-    for name, value in (("gap", gap), ("height_band", height_band)):
+    for name, value in (
+        ("gap", gap),
+        ("height_band", height_band),
+        ("segment_tolerance", segment_tolerance),
+        ("rim_rise", rim_rise),
+    ):
         if not math.isfinite(value) or value <= 0:
             raise InputError(f"{name} must be a positive length in m, got {value!r}")
     mask = points_under_line(cloud_robot, line_uv, line_width_px=line_width_px)
@@ -203,22 +228,56 @@ def manual_affordance(
     if len(candidates) == 0:
         raise InputError("the selected points leave no slice across their centre to grasp")
     obj = points[candidates[_run_around(q[candidates], q0, gap)]]
-    g = grasp_in_slice(
-        obj,
-        None,
-        t_center=t_center,
-        axis=axis,
-        closing=closing,
-        floor_z=None if box is None else box.floor_z,
-        config=cfg,
-        segment=-1,
-        source="manual",
-        n_segment_points=n_selected,
-        enforce_opening=False,
-    )
+
+    def across(top_of_all: bool) -> GraspAffordance | None:
+        return grasp_in_slice(
+            obj,
+            None,
+            t_center=t_center,
+            axis=axis,
+            closing=closing,
+            floor_z=None if box is None else box.floor_z,
+            config=cfg,
+            segment=-1,
+            source="manual",
+            n_segment_points=n_selected,
+            enforce_opening=False,
+            top_of_all=top_of_all,
+        )
+
+    g = across(False)
+    # The palm cannot pass the highest part of what the fingers close around: across a U
+    # profile (a cable canal's walls above its floor) the grasp sits under the rims' top,
+    # not under the floor between them.
+    rims = across(True)
+    if g is not None and rims is not None and rims.position[2] > g.position[2] + rim_rise:
+        g = rims
     if g is None:
         raise InputError(
             f"the {n_selected} selected points give no grasp: too few points near their centre "
             f"(need {cfg.min_slice_points} within {cfg.slice_width / 2} m); draw a longer line"
         )
+    if segmentation is not None:
+        segment, parts = _segments_of(obj, segmentation, segment_tolerance, min_share)
+        g = g.with_(segment=segment, parts=parts)
     return g
+
+
+def _segments_of(
+    points: NDArray[np.float64], segmentation: Segmentation, tolerance: float, min_share: float
+) -> tuple[int, tuple[int, ...]]:
+    """The segment most of ``points`` (robot frame) lie on, and every segment labelling at
+    least ``min_share`` of them when there are several: (-1, ()) when none is near."""
+    cloud = np.asarray(segmentation.cloud.points, dtype=np.float64)
+    if len(cloud) == 0 or len(points) == 0:
+        return -1, ()
+    dist, idx = cKDTree(cloud).query(points, distance_upper_bound=tolerance)
+    near = np.isfinite(dist)
+    labels = np.asarray(segmentation.labels)[idx[near]]
+    labels = labels[labels >= 0]
+    if len(labels) == 0:
+        return -1, ()
+    values, counts = np.unique(labels, return_counts=True)
+    main = int(values[int(np.argmax(counts))])
+    keep = tuple(int(v) for v in values[counts >= min_share * len(labels)])
+    return main, keep if len(keep) > 1 else ()

@@ -38,17 +38,21 @@ class ScriptedOperator:
     **Manual mode (paper step II).** It sees the look's camera image as a person does, with
     the objects told apart: a segmentation render of the head camera at the look (ground
     truth). It takes the topmost visible object in the box first (the highest top, from ground
-    truth), as a person clears a pile from the top, and draws a straight line along that
-    object's visible extent: through its visible pixel nearest their centroid, along the
-    pixels' first principal axis, over ``line_fraction`` of their extent (at most
+    truth), as a person clears a pile from the top, and draws a straight line over it where
+    the hand has the most room: through the visible pixel, within the middle
+    ``middle_fraction`` of the object's extent along its first principal axis, whose point
+    lies farthest from the box's walls (to the centimetre; the nearest the pixels' centroid
+    among equals), along the first principal axis of the object's pixels around that one (one
+    leg of an elbow or a tee), over ``line_fraction`` of the object's extent (at most
     ``max_line_px``); a retry on the same object draws over another part of it, a quarter of
     its extent to either side. Both ends get Gaussian pixel noise (``pixel_noise``). After
-    ``max_tries`` failed executions on one object it moves on to the next, and at once when the
-    robot answers that it cannot take the grasp at all (it reads the robot's account of each
-    execution, as a person at the console does); when every visible
-    object has failed so often, it stops. The pull the robot offers (an object dragged away from
-    a wall, beyond the paper) it takes when the pull is on an object it has given up on for
-    now (it forgets that object's failures, since it moves), or when it has given up on all.
+    ``max_tries`` failed executions on one object it gives up on it. When the robot answers
+    that it cannot take the grasp at all (it reads the robot's account of each execution, as a
+    person at the console does), it puts that object off and tries the others first, until an
+    object is placed (the pile has changed); when every visible object is given up on, it
+    stops. The pull the robot offers (an object dragged away from a wall, beyond the paper) it
+    takes when the pull is on an object it has given up on or put off (it forgets that
+    object's failures, since it moves), or when it has nothing else to try first.
 
     **Semi-autonomous mode (paper step IV), an expert model.** It sees the labelled
     affordances, green and red, and knows from ground truth on which object each green one lies
@@ -66,6 +70,9 @@ class ScriptedOperator:
         error_rate: Probability of a random green choice in the semi-autonomous mode.
         pixel_noise: Standard deviation of a line's end points, pixels.
         max_tries: Failed executions on one object before it is tried last (or given up).
+        line_fraction: A manual line's length, as a fraction of the object's visible extent.
+        middle_fraction: The middle part of the object, as a fraction of its extent, where
+            the manual line's centre is chosen.
     """
 
     def __init__(
@@ -77,6 +84,7 @@ class ScriptedOperator:
         pixel_noise: float = 2.0,
         max_tries: int = 3,
         line_fraction: float = 0.6,
+        middle_fraction: float = 0.6,
         max_line_px: float = 60.0,
         window: int = 3,
         min_pixels: int = 150,
@@ -85,16 +93,21 @@ class ScriptedOperator:
             raise InputError(f"error_rate must be in [0, 1], got {error_rate}")
         if pixel_noise < 0 or max_tries < 1:
             raise InputError("pixel_noise must be >= 0 and max_tries >= 1")
+        for name, value in (("line_fraction", line_fraction), ("middle_fraction", middle_fraction)):
+            if not 0.0 < value <= 1.0:
+                raise InputError(f"{name} must be in (0, 1], got {value}")
         self.cell = cell
         self.rng = np.random.default_rng(seed)
         self.error_rate = error_rate
         self.pixel_noise = pixel_noise
         self.max_tries = max_tries
         self.line_fraction = line_fraction
+        self.middle_fraction = middle_fraction
         self.max_line_px = max_line_px
         self.window = window
         self.min_pixels = min_pixels
         self.failures: Counter[int] = Counter()  # object index -> failed executions on it
+        self.deferred: set[int] = set()  # objects the robot could not take since the pile changed
         self._target: int | None = None  # the object of the last decision
         self._cleared = False
         self._camera: Any = None
@@ -120,12 +133,16 @@ class ScriptedOperator:
             self.failures[self._target] += 1  # its line gave no grasp: draw elsewhere
             self._target = None
         if event.kind == "execution" and self._target is not None:
-            if "cannot take the grasp" in event.detail:
-                # The robot said at once that it cannot: another spot on the same object, by
-                # the same walls, would fare no better until the pile changes.
-                self.failures[self._target] = max(self.failures[self._target], self.max_tries)
-            elif not event.detail.startswith("placed"):
+            if event.detail.startswith("placed"):
+                # The pile changed: what could not be taken before may be now.
+                self.deferred.clear()
+            else:
                 self.failures[self._target] += 1
+                if "cannot take the grasp" in event.detail:
+                    # The robot said at once that it cannot: another spot on the same object,
+                    # by the same walls, would fare no better until the pile changes, so the
+                    # others come first.
+                    self.deferred.add(self._target)
             self._target = None
 
     # --- ground truth ---------------------------------------------------------------------
@@ -167,40 +184,77 @@ class ScriptedOperator:
         objects = self._object_image(offer)
         pixels = self._object_pixels(objects)
         tops = self._tops()
-        order = sorted(pixels, key=lambda i: (self.failures[i] >= self.max_tries, -tops[i]))
+
+        def given_up(i: int) -> bool:
+            return self.failures[i] >= self.max_tries
+
+        order = sorted(pixels, key=lambda i: (given_up(i), i in self.deferred, -tops[i]))
         if offer.pulls:
             # The robot offers to drag something off a wall: taken when it is an object the
-            # operator has given up on for now, or when every object is given up on.
+            # operator has given up on or put off for now, or when every object is.
             box = set(self._in_box())
             pulled = self._object_at(offer, objects, offer.pulls[0].pull.contact, box)
-            stuck = not order or self.failures[order[0]] >= self.max_tries
-            if stuck or (pulled is not None and self.failures[pulled] >= self.max_tries):
+            stuck = not order or given_up(order[0]) or order[0] in self.deferred
+            if stuck or (pulled is not None and (given_up(pulled) or pulled in self.deferred)):
                 if pulled is not None:
                     self.failures[pulled] = 0
+                    self.deferred.discard(pulled)
                 else:
                     self.failures.clear()
+                    self.deferred.clear()
                 return Choose(offer.pulls[0].id)
-        if not order or self.failures[order[0]] >= self.max_tries:
+        if not order or given_up(order[0]):
             return Stop("the operator gives up on what is left")
         i = order[0]
         uv = pixels[i]
         centre = uv.mean(axis=0)
-        mid = uv[int(np.argmin(np.linalg.norm(uv - centre, axis=1)))]
         _, _, vt = np.linalg.svd(uv - centre, full_matrices=False)
-        axis = vt[0]
-        along = (uv - centre) @ axis
+        along = (uv - centre) @ vt[0]
         extent = float(np.ptp(along))
+        # Over the middle of the object, where it has the most room from the box's walls (a
+        # person sees the walls the hand must pass), the nearest its centroid among equals.
+        middle = np.abs(along - np.median(along)) <= self.middle_fraction * extent / 2
+        room = np.round(self._room(offer, uv), 2)  # cm steps: equal room is equal
+        room[~middle] = -np.inf
+        near = np.linalg.norm(uv - centre, axis=1)
+        mid = uv[int(np.lexsort((near, -room))[0])]
         # A retry draws over another part of the object: a quarter of its extent to one side,
-        # then to the other, then the middle again.
+        # then to the other, then the chosen spot again.
         shift = (0.0, -0.25, 0.25)[self.failures[i] % 3] * extent
         if shift:
-            want = mid + shift * axis
+            want = mid + shift * vt[0]
             mid = uv[int(np.argmin(np.linalg.norm(uv - want, axis=1)))]
+        # Along the part of the object around that spot (one leg of an elbow or a tee).
         half = min(self.line_fraction * extent, self.max_line_px) / 2
+        local = uv[np.linalg.norm(uv - mid, axis=1) <= max(half, 1.0)]
+        axis = vt[0]
+        if len(local) >= 3:
+            _, _, vt_local = np.linalg.svd(local - local.mean(axis=0), full_matrices=False)
+            axis = vt_local[0]
         ends = np.array([mid - half * axis, mid + half * axis])
         ends += self.rng.normal(0.0, self.pixel_noise, ends.shape)
         self._target = i
         return DrawLine.of(ends)
+
+    def _room(self, offer: Offer, uv: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(K,) horizontal distance from the point seen at each pixel ``uv`` (K, 2) to the
+        nearest wall of the source box, m; -inf where the camera saw no depth."""
+        cloud = offer.cloud_robot
+        out = np.full(len(uv), -np.inf)
+        if cloud.pixels is None or len(cloud.points) == 0:
+            return out
+        w, h = offer.frame.intrinsics.width, offer.frame.intrinsics.height
+        index = np.full((h, w), -1, dtype=np.int64)
+        px = np.asarray(cloud.pixels, dtype=np.int64)
+        index[px[:, 1], px[:, 0]] = np.arange(len(px))
+        k = index[uv[:, 1].astype(np.int64), uv[:, 0].astype(np.int64)]
+        seen = k >= 0
+        box = self.cell.source_box
+        lo = np.asarray(box.center[:2]) - np.asarray(box.size[:2]) / 2
+        hi = np.asarray(box.center[:2]) + np.asarray(box.size[:2]) / 2
+        xy = np.asarray(cloud.points, dtype=np.float64)[k[seen], :2]
+        out[seen] = np.minimum(xy - lo, hi - xy).min(axis=1)
+        return out
 
     # --- semi-autonomous: the expert's choice ---------------------------------------------
 

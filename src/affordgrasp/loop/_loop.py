@@ -571,7 +571,12 @@ class RobotLoop:
         if self._current is None or self._current.offer is not offer:
             return self._refuse("the line was drawn on an image older than the latest look")
         try:
-            a = manual_affordance(offer.cloud_robot, np.array(d.uv), box=self.boxes["source"])
+            a = manual_affordance(
+                offer.cloud_robot,
+                np.array(d.uv),
+                box=self.boxes["source"],
+                segmentation=offer.segmentation,
+            )
         except InputError as e:
             return self._refuse(f"the line gives no grasp: {e}")
         a = a.with_(id=self._next_id)
