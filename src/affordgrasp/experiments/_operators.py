@@ -206,7 +206,14 @@ class ScriptedOperator:
         if not order or given_up(order[0]):
             return Stop("the operator gives up on what is left")
         i = order[0]
-        uv = pixels[i]
+        ends = self._draw(offer, pixels[i], self.failures[i])
+        ends = ends + self.rng.normal(0.0, self.pixel_noise, ends.shape)
+        self._target = i
+        return DrawLine.of(ends)
+
+    def _draw(self, offer: Offer, uv: NDArray[np.float64], tries: int) -> NDArray[np.float64]:
+        """(2, 2) the ends of the line over an object seen at the pixels ``uv`` (K, 2), after
+        ``tries`` failed executions on it, before the pixel noise."""
         centre = uv.mean(axis=0)
         _, _, vt = np.linalg.svd(uv - centre, full_matrices=False)
         along = (uv - centre) @ vt[0]
@@ -220,21 +227,28 @@ class ScriptedOperator:
         mid = uv[int(np.lexsort((near, -room))[0])]
         # A retry draws over another part of the object: a quarter of its extent to one side,
         # then to the other, then the chosen spot again.
-        shift = (0.0, -0.25, 0.25)[self.failures[i] % 3] * extent
+        shift = (0.0, -0.25, 0.25)[tries % 3] * extent
         if shift:
             want = mid + shift * vt[0]
             mid = uv[int(np.argmin(np.linalg.norm(uv - want, axis=1)))]
-        # Along the part of the object around that spot (one leg of an elbow or a tee).
+        return self._line_through(uv, mid, extent, vt[0])
+
+    def _line_through(
+        self,
+        uv: NDArray[np.float64],
+        mid: NDArray[np.float64],
+        extent: float,
+        axis: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """(2, 2) a line centred on the pixel ``mid`` of the object seen at ``uv`` (K, 2),
+        along the object's pixels around it (one leg of an elbow or a tee; ``axis``, the whole
+        object's, when too few), over ``line_fraction`` of its ``extent`` (pixels)."""
         half = min(self.line_fraction * extent, self.max_line_px) / 2
         local = uv[np.linalg.norm(uv - mid, axis=1) <= max(half, 1.0)]
-        axis = vt[0]
         if len(local) >= 3:
             _, _, vt_local = np.linalg.svd(local - local.mean(axis=0), full_matrices=False)
             axis = vt_local[0]
-        ends = np.array([mid - half * axis, mid + half * axis])
-        ends += self.rng.normal(0.0, self.pixel_noise, ends.shape)
-        self._target = i
-        return DrawLine.of(ends)
+        return np.array([mid - half * axis, mid + half * axis])
 
     def _room(self, offer: Offer, uv: NDArray[np.float64]) -> NDArray[np.float64]:
         """(K,) horizontal distance from the point seen at each pixel ``uv`` (K, 2) to the
