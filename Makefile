@@ -4,8 +4,8 @@ PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# Exact versions with hashes of everything `make install` puts in .venv (the sim and dev extras,
-# pip and the build backend), and of the benchmark extra on top; `make lock` refreshes both.
+# Exact versions with hashes of everything `make install` puts in .venv (the sim, console and dev
+# extras, pip and the build backend), and of the benchmark extra on top; `make lock` refreshes both.
 LOCK := requirements/lock.txt
 BENCH_LOCK := requirements/bench.txt
 COMPILE = $(BIN)/uv pip compile --quiet --generate-hashes --python-version 3.11 --no-header
@@ -52,7 +52,8 @@ bench: bench-install
 # Refresh the locks to the newest versions the ranges in pyproject.toml allow (uv is in the lock).
 # Resolved for this machine's kind: Python 3.11 on x86-64 Linux.
 lock: install
-	$(COMPILE) --upgrade pyproject.toml requirements/tools.in --extra sim --extra dev -o $(LOCK)
+	$(COMPILE) --upgrade pyproject.toml requirements/tools.in --extra sim --extra console \
+		--extra dev -o $(LOCK)
 	$(COMPILE) --upgrade pyproject.toml --extra bench -c $(LOCK) -o $(BENCH_LOCK)
 
 # Drift, before users see it: the newest versions the ranges allow, in a scratch venv, and the
@@ -60,8 +61,8 @@ lock: install
 check-latest: install
 	rm -rf $(LATEST)
 	$(PY) -m venv $(LATEST)
-	$(COMPILE) --upgrade pyproject.toml requirements/tools.in --extra sim --extra dev \
-		-o $(LATEST)/requirements.txt
+	$(COMPILE) --upgrade pyproject.toml requirements/tools.in --extra sim --extra console \
+		--extra dev -o $(LATEST)/requirements.txt
 	$(LATEST)/bin/pip install -q --require-hashes -r $(LATEST)/requirements.txt
 	$(LATEST)/bin/pip install -q --no-deps --no-build-isolation -e .
 	@echo "check-latest: versions that differ from $(LOCK):"
