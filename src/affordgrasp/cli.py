@@ -12,6 +12,7 @@ from affordgrasp.errors import AffordgraspError
 
 # Modules that define ``register(subparsers)``; each adds one subcommand.
 COMMAND_MODULES = [
+    "affordgrasp.commands.console",
     "affordgrasp.commands.extract",
     "affordgrasp.commands.run",
     "affordgrasp.commands.scene",

@@ -1,0 +1,118 @@
+"""``affordgrasp console``: the operator console's server, with the simulated cell behind it."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+
+from affordgrasp.commands._args import seed
+from affordgrasp.errors import InputError
+from affordgrasp.loop import MODES
+
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def port(text: str) -> int:
+    """A TCP port, 0-65535 (0: any free one)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer 0-65535, got {text!r}") from None
+    if not 0 <= value < 65536:
+        raise argparse.ArgumentTypeError(f"must be an integer 0-65535, got {value}")
+    return value
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "console",
+        help="serve the operator console (websocket) for a browser; --sim runs the cell behind it",
+        description="Serve the operator console: the robot loop's operator is whoever connects "
+        "to the websocket with the token. With --sim, one episode in the simulated cell runs "
+        "behind it, as `affordgrasp run` would with this operator.",
+    )
+    p.add_argument("--sim", action="store_true", help="run the simulated cell behind it")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to bind (default 127.0.0.1: this machine only; reach it from another "
+        "through an SSH tunnel)",
+    )
+    p.add_argument("--port", type=port, default=8000, help="TCP port (default 8000)")
+    p.add_argument(
+        "--token", default=None, help="what every request must carry (default: a fresh one)"
+    )
+    p.add_argument(
+        "--mode",
+        choices=MODES,
+        default="semi-autonomous",
+        help="mode of the first decision (default semi-autonomous; the operator may switch)",
+    )
+    p.add_argument("--seed", type=seed, default=0, help="the episode's seed (default 0)")
+    p.add_argument("--objects", nargs="+", metavar="FILE", default=[], help="OBJ/STL/URDF")
+    p.add_argument("--n-objects", type=int, default=6, help="objects in the box (default 6)")
+    p.add_argument("--object-set", choices=("full", "paper"), default="full")
+    p.add_argument("--policy", default="clearance", help="the autonomous mode's policy")
+    p.add_argument("--out", metavar="RESULT.json", default=None, help="write the episode result")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        from affordgrasp.console import ConsoleOperator, ConsoleServer
+    except ImportError as e:
+        raise InputError(
+            f"the console needs the console extra ({e.name} is missing): make install"
+        ) from None
+    if args.token is not None and not args.token.strip():
+        raise InputError("--token must not be empty; leave it out to have one generated")
+    operator = ConsoleOperator(mode=args.mode)
+    server = ConsoleServer(operator, host=args.host, port=args.port, token=args.token)
+    if args.host not in LOOPBACK:
+        print(
+            f"console: listening on {args.host}, not only this machine: whoever reaches it with "
+            "the token commands the robot (prefer --host 127.0.0.1 and an SSH tunnel)",
+            file=sys.stderr,
+        )
+    server.start()
+    print(f"console: open {server.url}", flush=True)
+    try:
+        if args.sim:
+            _episode(args, operator)
+        print("console: serving until Ctrl-C", flush=True)
+        threading.Event().wait()
+    finally:
+        server.stop()
+    return 0
+
+
+def _episode(args: argparse.Namespace, operator: object) -> None:
+    """One episode in the simulated cell with the console as its operator."""
+    from affordgrasp.commands.extract import write_json_atomic
+    from affordgrasp.console import ConsoleOperator
+    from affordgrasp.experiments import EpisodeConfig, run_episode
+
+    assert isinstance(operator, ConsoleOperator)
+
+    def factory(cell: object, seed: int) -> ConsoleOperator:
+        return operator
+
+    result = run_episode(
+        seed=args.seed,
+        mode=args.mode,
+        policy=args.policy,
+        operator=factory,
+        objects=args.objects,
+        config=EpisodeConfig(n_objects=args.n_objects, object_set=args.object_set),
+    )
+    summary = (
+        f"cleared {result.objects_cleared}/{result.objects_total} objects with "
+        f"{result.grasp_executions} grasp executions, {result.successful_grasps} successful"
+        + (f"; canceled: {result.canceled}" if result.canceled else "")
+    )
+    operator.finished(summary)
+    print(f"console: episode over: {summary}", flush=True)
+    if args.out:
+        write_json_atomic(args.out, result.to_dict())
+        print(f"result -> {args.out}", flush=True)
