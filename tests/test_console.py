@@ -1,0 +1,358 @@
+"""The operator console's server: a real uvicorn server on a free loopback port, real websocket
+and HTTP clients, and (marked sim) the simulated cell behind it."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+from websockets.exceptions import InvalidStatus
+from websockets.sync.client import ClientConnection, connect
+
+from affordgrasp.affordances import GraspAffordance
+from affordgrasp.console import (
+    ConsoleOperator,
+    ConsoleServer,
+    decode_cloud,
+    encode_cloud,
+    parse_server,
+)
+from affordgrasp.console._messages import (
+    CloudMessage,
+    LogMessage,
+    OfferMessage,
+    RefusedMessage,
+    ServerMessage,
+    StateMessage,
+)
+from affordgrasp.geometry import SE3, BoxSpec
+from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
+from affordgrasp.loop import Choose, Decision, Offer, Stop
+from affordgrasp.robot import CameraFrame
+
+TOKEN = "test-token-not-secret"
+_direct = urllib.request.build_opener(urllib.request.ProxyHandler({}))  # no proxy for loopback
+
+
+@pytest.fixture
+def server() -> Iterator[ConsoleServer]:
+    s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN)
+    s.start()
+    yield s
+    s.stop()
+
+
+def _get(s: ConsoleServer, path: str, headers: dict[str, str] | None = None) -> tuple[int, bytes]:
+    request = urllib.request.Request(f"http://127.0.0.1:{s.port}{path}", headers=headers or {})
+    try:
+        with _direct.open(request, timeout=5) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, e.read()
+
+
+class Client:
+    """A page's websocket, read message by message."""
+
+    def __init__(self, s: ConsoleServer, *, token: str | None = TOKEN, **kw: Any) -> None:
+        query = "" if token is None else f"?token={token}"
+        self.ws: ClientConnection = connect(
+            f"ws://127.0.0.1:{s.port}/ws{query}", proxy=None, max_size=None, **kw
+        ).__enter__()  # closed by close(); a context manager per client would nest deep
+        self.seen: list[ServerMessage] = []
+        self.binary: list[bytes] = []
+
+    def send(self, doc: dict[str, Any] | str) -> None:
+        self.ws.send(doc if isinstance(doc, str) else json.dumps(doc))
+
+    def until(self, want: Callable[[ServerMessage], bool], timeout_s: float = 10.0) -> Any:
+        """The first message from now on that ``want`` accepts (messages skipped are kept)."""
+        end = time.monotonic() + timeout_s
+        while (left := end - time.monotonic()) > 0:
+            try:
+                raw = self.ws.recv(timeout=left)
+            except TimeoutError:
+                break
+            if isinstance(raw, bytes):
+                self.binary.append(raw)
+                continue
+            m = parse_server(raw)
+            self.seen.append(m)
+            if want(m):
+                return m
+        raise AssertionError(f"no such message within {timeout_s} s; seen: {self.seen[-5:]}")
+
+    def refusal(self, timeout_s: float = 5.0) -> RefusedMessage:
+        m = self.until(lambda m: isinstance(m, RefusedMessage), timeout_s)
+        assert isinstance(m, RefusedMessage)
+        return m
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+# --- security -----------------------------------------------------------------------------
+
+
+def test_http_without_the_right_token_gets_401_and_nothing_else(server: ConsoleServer) -> None:
+    """No token, a wrong one or a wrong scheme: 401 with no content; the right one, in the
+    query or as a bearer header, gets the schema."""
+    for path, headers in [
+        ("/schema.json", None),
+        ("/schema.json?token=wrong", None),
+        ("/schema.json", {"Authorization": "Bearer wrong"}),
+        ("/schema.json", {"Authorization": f"Basic {TOKEN}"}),
+        ("/", None),
+        ("/image/0.png", None),
+    ]:
+        status, body = _get(server, path, headers)
+        assert status == 401, path
+        assert b"schema" not in body and b"console" not in body
+    status, body = _get(server, f"/schema.json?token={TOKEN}")
+    assert status == 200
+    schema = json.loads(body)
+    assert {"client", "server"} <= set(schema)
+    assert "ChooseMessage" in json.dumps(schema["client"])
+    status, _ = _get(server, "/schema.json", {"Authorization": f"Bearer {TOKEN}"})
+    assert status == 200
+
+
+def test_websocket_without_the_right_token_is_refused_at_the_handshake(
+    server: ConsoleServer,
+) -> None:
+    """A websocket with no token or a wrong one is refused with 401 before it is accepted; a
+    bearer header is as good as the query."""
+    for token in (None, "wrong", TOKEN + "x"):
+        with pytest.raises(InvalidStatus) as e:
+            Client(server, token=token)
+        assert e.value.response.status_code == 401
+    c = Client(server, token=None, additional_headers={"Authorization": f"Bearer {TOKEN}"})
+    assert c.until(lambda m: m.type == "hello")
+    c.close()
+
+
+def test_websocket_from_another_origin_is_refused(server: ConsoleServer) -> None:
+    """A page of another site, even with the token, may not open the websocket; the server's
+    own origin may."""
+    for origin in ("http://evil.example", f"http://127.0.0.1:{server.port + 1}", "null"):
+        with pytest.raises(InvalidStatus) as e:
+            Client(server, origin=origin)  # type: ignore[arg-type]
+        assert e.value.response.status_code == 403
+    c = Client(server, origin=f"http://127.0.0.1:{server.port}")  # type: ignore[arg-type]
+    assert c.until(lambda m: m.type == "hello")
+    c.close()
+
+
+def test_a_malformed_message_is_refused_by_name_and_the_link_stays_usable(
+    server: ConsoleServer,
+) -> None:
+    """Not JSON, an unknown type, a field of the wrong type, a misspelt field: each refused
+    with what was wrong; the same connection then still answers."""
+    c = Client(server)
+    c.until(lambda m: m.type == "hello")
+    c.send("{not json")
+    assert "not JSON" in c.refusal().reason
+    c.send({"type": "grab", "id": 1})
+    r = c.refusal()
+    assert "grab" in r.reason and "choose" in r.reason
+    c.send({"type": "choose", "id": "three"})
+    r = c.refusal()
+    assert "id" in r.reason and "integer" in r.reason and r.of == "choose"
+    c.send({"type": "line", "uv": [[1, 2]]})
+    assert "uv" in c.refusal().reason
+    c.send({"type": "choose", "idd": 1})
+    assert "idd" in c.refusal().reason
+    c.send({"id": 1})
+    assert "'type'" in c.refusal().reason
+    c.send({"type": "abort"})
+    assert "nothing to abort" in c.refusal().reason
+    c.close()
+
+
+# --- the operator, with an offer made of real types -----------------------------------------
+
+
+def _offer(ids: tuple[int, ...]) -> Offer:
+    """A look with an affordance per id and a tiny cloud (no robot needed)."""
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    points = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0]], np.float32)
+    cloud = PointCloud(points, np.full((2, 3), 200, np.uint8), None, "robot")
+    frame = CameraFrame(cloud, SE3(), k, None, 0.0)
+    box = BoxSpec(center=(0.0, 0.0, 0.0), size=(0.5, 0.5, 0.2))
+    affordances = tuple(
+        GraspAffordance(SE3.from_rotation_and_translation(np.eye(3), [0, 0.1 * i, 0.1]), 0.05, id=i)
+        for i in ids
+    )
+    return Offer(0, "semi-autonomous", affordances, None, frame, cloud, SceneSpec(SE3(), box, k))
+
+
+def _deciding(op: ConsoleOperator, offer: Offer) -> tuple[threading.Thread, list[Decision]]:
+    """``op.decide(offer)`` on a thread of its own, as the robot loop calls it."""
+    got: list[Decision] = []
+    t = threading.Thread(target=lambda: got.append(op.decide(offer)), daemon=True)
+    t.start()
+    return t, got
+
+
+def test_an_unknown_id_is_refused_and_one_decision_is_taken_per_question(
+    server: ConsoleServer,
+) -> None:
+    """An id not in the offer is refused with the ids there are; the first valid choice is the
+    decision; a second page's choice after it is refused, so the loop gets exactly one."""
+    a, b = Client(server), Client(server)
+    t, got = _deciding(server.operator, _offer((3, 4)))
+    offer = a.until(lambda m: isinstance(m, OfferMessage) and m.awaiting)
+    assert [r.id for r in offer.affordances] == [3, 4]
+    assert a.until(lambda m: isinstance(m, CloudMessage)).points == 2
+    a.send({"type": "choose", "id": 99})
+    r = a.refusal()
+    assert "99" in r.reason and "3-4" in r.reason
+    assert got == []
+    a.send({"type": "choose", "id": 4})
+    t.join(timeout=5)
+    assert got == [Choose(4)]
+    b.until(lambda m: isinstance(m, OfferMessage) and not m.awaiting)
+    b.send({"type": "choose", "id": 3})
+    r = b.refusal()
+    assert "already taken" in r.reason and "affordance 4" in r.reason
+    a.close()
+    b.close()
+
+
+def test_a_waiting_decision_becomes_stop_when_the_server_shuts_down() -> None:
+    """The loop is never left waiting on a console that is gone."""
+    s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN)
+    s.start()
+    t, got = _deciding(s.operator, _offer((0,)))
+    time.sleep(0.2)
+    s.stop()
+    t.join(timeout=5)
+    assert len(got) == 1 and isinstance(got[0], Stop)
+
+
+def test_a_cloud_is_quantised_to_millimetres_and_sent_only_when_changed() -> None:
+    """One point per voxel, positions within half a millimetre, colours kept; the same cloud
+    again gives nothing to send."""
+    from affordgrasp.console import CloudStream
+
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-0.3, 0.3, (5000, 3))
+    colors = rng.integers(0, 255, (5000, 3), dtype=np.uint8)
+    data, n = encode_cloud(points, colors, voxel=0.05)
+    assert n <= 13**3 and len(data) == 9 * n
+    xyz, rgb = decode_cloud(data, n)
+    assert n == len(np.unique(np.floor(points / 0.05), axis=0))  # one point a cell
+    hits = [int(np.argmin(np.abs(points - p).sum(axis=1))) for p in xyz[:50]]
+    assert np.abs(points[hits] - xyz[:50]).max() <= 0.0005 + 1e-6
+    assert (colors[hits] == rgb[:50]).all()
+    stream = CloudStream(voxel=0.05)
+    assert stream.update(points, colors, look=0) is not None
+    assert stream.update(points, colors, look=1) is None
+    assert stream.update(points + 0.01, colors, look=2) is not None
+
+
+# --- with the simulated cell ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def bar(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """A 20 cm bar, 4.5 cm square: the easiest thing to pick out of a box."""
+    import trimesh
+
+    path = tmp_path_factory.mktemp("bar") / "bar.stl"
+    trimesh.creation.box([0.2, 0.045, 0.045]).export(path)
+    return str(path)
+
+
+def _episode(op: ConsoleOperator, bar: str) -> tuple[threading.Thread, list[Any]]:
+    """One semi-autonomous episode with the bar, the console its operator, on a thread."""
+    from affordgrasp.experiments import EpisodeConfig, run_episode
+
+    out: list[Any] = []
+
+    def run() -> None:
+        try:
+            out.append(
+                run_episode(
+                    seed=3,
+                    mode="semi-autonomous",
+                    objects=[bar],
+                    operator=lambda cell, seed: op,
+                    config=EpisodeConfig(n_objects=1),
+                )
+            )
+        except BaseException as e:  # the test reports it
+            out.append(e)
+
+    t = threading.Thread(target=run, daemon=True, name="episode")
+    t.start()
+    return t, out
+
+
+def _green(offer: OfferMessage) -> list[int]:
+    return [a.id for a in offer.affordances if a.green]
+
+
+@pytest.mark.sim
+def test_choosing_a_green_hand_executes_exactly_that_grasp(server: ConsoleServer, bar: str) -> None:
+    """A page chooses the last green affordance by id: the robot executes that one (the
+    referee's record names it), a second page's choice during the execution is refused, and
+    the log tells the execution's outcome."""
+    a, b = Client(server), Client(server)
+    t, out = _episode(server.operator, bar)
+    offer = a.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=240)
+    green = _green(offer)
+    assert green, f"the bar should get a green affordance: {offer.affordances}"
+    assert a.binary, "the look's cloud comes with the offer"
+    a.send({"type": "choose", "id": green[-1]})
+    b.until(lambda m: isinstance(m, StateMessage) and m.execution_phase is not None, 60)
+    b.send({"type": "choose", "id": green[0]})
+    assert "execution is running" in b.refusal().reason
+    log = a.until(
+        lambda m: isinstance(m, LogMessage) and any(e.kind == "execution" for e in m.entries),
+        timeout_s=240,
+    )
+    (entry,) = [e for e in log.entries if e.kind == "execution"]
+    assert entry.outcome in ("placed", "failed", "aborted")
+    if t.is_alive():  # the bar was not placed: the episode asks again
+        a.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=240)
+        a.send({"type": "stop"})
+    t.join(timeout=240)
+    (result,) = out
+    assert not isinstance(result, BaseException), result
+    assert result.grasp_executions == 1
+    assert result.grasps[0].affordance["id"] == green[-1]
+    assert result.grasps[0].success == (entry.outcome == "placed")
+    a.close()
+    b.close()
+
+
+@pytest.mark.sim
+def test_abort_stops_a_running_grasp(server: ConsoleServer, bar: str) -> None:
+    """An abort sent while the arm moves ends the execution as aborted, and the log says so."""
+    c = Client(server)
+    t, out = _episode(server.operator, bar)
+    offer = c.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=240)
+    c.send({"type": "choose", "id": _green(offer)[-1]})
+    c.until(lambda m: isinstance(m, StateMessage) and m.execution_phase is not None, 60)
+    c.send({"type": "abort"})
+    log = c.until(
+        lambda m: isinstance(m, LogMessage) and any(e.kind == "execution" for e in m.entries),
+        timeout_s=240,
+    )
+    assert [e.outcome for e in log.entries if e.kind == "execution"] == ["aborted"]
+    assert any(isinstance(m, LogMessage) and m.entries[0].kind == "abort" for m in c.seen)
+    c.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=240)
+    c.send({"type": "stop"})
+    t.join(timeout=240)
+    (result,) = out
+    assert not isinstance(result, BaseException), result
+    assert [g.success for g in result.grasps] == [False]
+    c.close()
