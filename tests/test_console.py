@@ -296,6 +296,19 @@ def _episode(op: ConsoleOperator, bar: str) -> tuple[threading.Thread, list[Any]
     return t, out
 
 
+def _stop_when_asked(c: Client, episode: threading.Thread, timeout_s: float = 240) -> None:
+    """Wait for the episode to end; if it asks for another decision, answer stop."""
+    end = time.monotonic() + timeout_s
+    while episode.is_alive() and time.monotonic() < end:
+        try:
+            c.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=2)
+        except AssertionError:
+            continue  # not asked (yet): the episode may be ending
+        c.send({"type": "stop"})
+    episode.join(timeout=max(end - time.monotonic(), 1))
+    assert not episode.is_alive(), "the episode did not end"
+
+
 def _green(offer: OfferMessage) -> list[int]:
     return [a.id for a in offer.affordances if a.green]
 
@@ -310,7 +323,9 @@ def test_choosing_a_green_hand_executes_exactly_that_grasp(server: ConsoleServer
     offer = a.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=240)
     green = _green(offer)
     assert green, f"the bar should get a green affordance: {offer.affordances}"
-    assert a.binary, "the look's cloud comes with the offer"
+    cloud = a.until(lambda m: isinstance(m, CloudMessage), timeout_s=10)
+    data = a.ws.recv(timeout=10)  # the cloud itself, right after its announcement
+    assert isinstance(data, bytes) and len(data) == cloud.bytes == 9 * cloud.points > 0
     a.send({"type": "choose", "id": green[-1]})
     b.until(lambda m: isinstance(m, StateMessage) and m.execution_phase is not None, 60)
     b.send({"type": "choose", "id": green[0]})
@@ -321,10 +336,7 @@ def test_choosing_a_green_hand_executes_exactly_that_grasp(server: ConsoleServer
     )
     (entry,) = [e for e in log.entries if e.kind == "execution"]
     assert entry.outcome in ("placed", "failed", "aborted")
-    if t.is_alive():  # the bar was not placed: the episode asks again
-        a.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=240)
-        a.send({"type": "stop"})
-    t.join(timeout=240)
+    _stop_when_asked(a, t)
     (result,) = out
     assert not isinstance(result, BaseException), result
     assert result.grasp_executions == 1
@@ -348,10 +360,9 @@ def test_abort_stops_a_running_grasp(server: ConsoleServer, bar: str) -> None:
         timeout_s=240,
     )
     assert [e.outcome for e in log.entries if e.kind == "execution"] == ["aborted"]
-    assert any(isinstance(m, LogMessage) and m.entries[0].kind == "abort" for m in c.seen)
-    c.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=240)
-    c.send({"type": "stop"})
-    t.join(timeout=240)
+    kinds = [e.kind for m in c.seen if isinstance(m, LogMessage) for e in m.entries]
+    assert "abort" in kinds and kinds.index("abort") < kinds.index("execution")
+    _stop_when_asked(c, t)
     (result,) = out
     assert not isinstance(result, BaseException), result
     assert [g.success for g in result.grasps] == [False]
