@@ -271,8 +271,10 @@ def bar(tmp_path_factory: pytest.TempPathFactory) -> str:
     return str(path)
 
 
-def _episode(op: ConsoleOperator, bar: str) -> tuple[threading.Thread, list[Any]]:
-    """One semi-autonomous episode with the bar, the console its operator, on a thread."""
+def _episode(
+    op: ConsoleOperator, bar: str, mode: str = "semi-autonomous"
+) -> tuple[threading.Thread, list[Any]]:
+    """One episode with the bar, the console its operator, on a thread."""
     from affordgrasp.experiments import EpisodeConfig, run_episode
 
     out: list[Any] = []
@@ -282,7 +284,7 @@ def _episode(op: ConsoleOperator, bar: str) -> tuple[threading.Thread, list[Any]
             out.append(
                 run_episode(
                     seed=3,
-                    mode="semi-autonomous",
+                    mode=mode,
                     objects=[bar],
                     operator=lambda cell, seed: op,
                     config=EpisodeConfig(n_objects=1),
@@ -366,4 +368,74 @@ def test_abort_stops_a_running_grasp(server: ConsoleServer, bar: str) -> None:
     (result,) = out
     assert not isinstance(result, BaseException), result
     assert [g.success for g in result.grasps] == [False]
+    c.close()
+
+
+def test_the_console_command_prints_a_url_whose_token_opens_it() -> None:
+    """``affordgrasp console`` binds loopback, generates a token and prints the URL to open;
+    that URL is served, the same path without the token is not."""
+    import re
+    import subprocess
+    import sys
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "affordgrasp.cli", "console", "--port", "0"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert p.stdout is not None
+        line = p.stdout.readline()
+        m = re.fullmatch(r"console: open http://127\.0\.0\.1:(\d+)/\?token=([\w-]{20,})\n", line)
+        assert m, line
+        port, token = int(m.group(1)), m.group(2)
+        base = f"http://127.0.0.1:{port}"
+        with _direct.open(f"{base}/?token={token}", timeout=5) as r:
+            assert r.status == 200
+        with pytest.raises(urllib.error.HTTPError) as e:
+            _direct.open(f"{base}/", timeout=5)
+        assert e.value.code == 401
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
+
+
+def _pixel(image: Any, point_robot: np.ndarray) -> list[float]:
+    """Where a robot-frame point (m) lands on the look's camera image, (u, v) pixels."""
+    T_robot_camera = SE3(np.array(image.T_robot_camera))
+    x, y, z = T_robot_camera.inverse().apply(point_robot.reshape(1, 3))[0]
+    return [image.fx * x / z + image.cx, image.fy * y / z + image.cy]
+
+
+@pytest.mark.sim
+def test_a_line_drawn_in_manual_mode_executes_a_grasp(server: ConsoleServer, bar: str) -> None:
+    """A line along the bar, drawn on the offered image in the manual mode, is executed as a
+    grasp by line, and its outcome is logged."""
+    from scipy.spatial.transform import Rotation
+
+    c = Client(server)
+    t, out = _episode(server.operator, bar, mode="manual")
+    offer = c.until(lambda m: isinstance(m, OfferMessage) and m.awaiting, timeout_s=240)
+    assert offer.mode == "manual" and offer.affordances, "the bar is seen"
+    # Along the bar: across the closing direction of a grasp the extractor found on it.
+    a = max(offer.affordances, key=lambda a: a.position[2])
+    w, x, y, z = a.quaternion
+    along = Rotation.from_quat([x, y, z, w]).as_matrix()[:, 1]
+    centre = np.array(a.position)
+    uv = [_pixel(offer.image, centre + s * 0.06 * along) for s in (-1, 1)]
+    c.send({"type": "line", "uv": uv, "look": offer.look + 1})
+    assert "draw it again" in c.refusal().reason
+    c.send({"type": "line", "uv": uv, "look": offer.look})
+    log = c.until(
+        lambda m: isinstance(m, LogMessage) and any(e.kind == "execution" for e in m.entries),
+        timeout_s=240,
+    )
+    kinds = [e.kind for m in c.seen if isinstance(m, LogMessage) for e in m.entries]
+    assert "line" in kinds
+    (entry,) = [e for e in log.entries if e.kind == "execution"]
+    _stop_when_asked(c, t)
+    (result,) = out
+    assert not isinstance(result, BaseException), result
+    assert result.grasps[0].by == "line" and result.grasps[0].mode == "manual"
+    assert result.grasps[0].success == (entry.outcome == "placed")
     c.close()
