@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
+from typing import Any
 
 from affordgrasp.commands._args import seed
 from affordgrasp.errors import InputError
@@ -21,6 +22,17 @@ def port(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be an integer 0-65535, got {text!r}") from None
     if not 0 <= value < 65536:
         raise argparse.ArgumentTypeError(f"must be an integer 0-65535, got {value}")
+    return value
+
+
+def voxel(text: str) -> float:
+    """A voxel edge in metres: positive, at most 0.2 m (coarser shows no object)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of metres, got {text!r}") from None
+    if not 0 < value <= 0.2:
+        raise argparse.ArgumentTypeError(f"must be in (0, 0.2] m, got {value}")
     return value
 
 
@@ -54,6 +66,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--n-objects", type=int, default=6, help="objects in the box (default 6)")
     p.add_argument("--object-set", choices=("full", "paper"), default="full")
     p.add_argument("--policy", default="clearance", help="the autonomous mode's policy")
+    p.add_argument(
+        "--voxel",
+        type=voxel,
+        default=0.01,
+        help="downsampling grid of the clouds sent, m (default 0.01)",
+    )
     p.add_argument("--out", metavar="RESULT.json", default=None, help="write the episode result")
     p.set_defaults(func=run)
 
@@ -68,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
     if args.token is not None and not args.token.strip():
         raise InputError("--token must not be empty; leave it out to have one generated")
     operator = ConsoleOperator(mode=args.mode)
-    server = ConsoleServer(operator, host=args.host, port=args.port, token=args.token)
+    server = ConsoleServer(
+        operator, host=args.host, port=args.port, token=args.token, voxel=args.voxel
+    )
     if args.host not in LOOPBACK:
         print(
             f"console: listening on {args.host}, not only this machine: whoever reaches it with "
@@ -79,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"console: open {server.url}", flush=True)
     try:
         if args.sim:
-            _episode(args, operator)
+            _episode(args, operator, server)
         print("console: serving until Ctrl-C", flush=True)
         threading.Event().wait()
     finally:
@@ -87,15 +107,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _episode(args: argparse.Namespace, operator: object) -> None:
-    """One episode in the simulated cell with the console as its operator."""
+def _episode(args: argparse.Namespace, operator: object, server: object) -> None:
+    """One episode in the simulated cell with the console as its operator; the clouds sent
+    are cropped to the cell's two boxes."""
     from affordgrasp.commands.extract import write_json_atomic
-    from affordgrasp.console import ConsoleOperator
+    from affordgrasp.console import ConsoleOperator, ConsoleServer, CropRegion
     from affordgrasp.experiments import EpisodeConfig, run_episode
 
-    assert isinstance(operator, ConsoleOperator)
+    assert isinstance(operator, ConsoleOperator) and isinstance(server, ConsoleServer)
 
-    def factory(cell: object, seed: int) -> ConsoleOperator:
+    def factory(cell: Any, seed: int) -> ConsoleOperator:
+        server.crop_to(CropRegion((cell.source_box, cell.target_box)))
         return operator
 
     result = run_episode(

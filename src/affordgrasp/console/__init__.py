@@ -15,13 +15,14 @@ from affordgrasp.console._messages import (
 )
 from affordgrasp.console._operator import ConsoleOperator
 from affordgrasp.console._server import ConsoleServer
-from affordgrasp.console._stream import CloudStream, decode_cloud, encode_cloud
+from affordgrasp.console._stream import CloudStream, CropRegion, decode_cloud, encode_cloud
 
 __all__ = [
     "ClientMessage",
     "CloudStream",
     "ConsoleOperator",
     "ConsoleServer",
+    "CropRegion",
     "MessageError",
     "ServerMessage",
     "decode_cloud",

@@ -39,7 +39,7 @@ from affordgrasp.console._messages import (
     parse_client,
 )
 from affordgrasp.console._operator import ConsoleOperator
-from affordgrasp.console._stream import CloudStream
+from affordgrasp.console._stream import CloudStream, CropRegion
 from affordgrasp.errors import InputError
 
 QUEUE_SIZE = 1000  # messages waiting for one client before it is dropped (it may reconnect)
@@ -110,6 +110,9 @@ class ConsoleServer:
         port: TCP port; 0 takes a free one (``port`` says which once started).
         token: What every request must carry; None generates one.
         voxel: Downsampling grid of the clouds sent, m.
+        crop: The part of the view the clouds keep (``_stream.CropRegion``: the known boxes,
+            with a margin); None sends the whole view. A server started before the cell is
+            built is given it with :meth:`crop_to`.
 
     Attributes:
         token: The token.
@@ -124,6 +127,7 @@ class ConsoleServer:
         port: int = 8000,
         token: str | None = None,
         voxel: float = 0.01,
+        crop: CropRegion | None = None,
     ) -> None:
         if not 0 <= port < 65536:
             raise InputError(f"a TCP port is 0-65535, got {port}")
@@ -132,7 +136,7 @@ class ConsoleServer:
         self.operator = operator
         self.host, self.port = host, port
         self.token = token if token is not None else secrets.token_urlsafe(24)
-        self.stream = CloudStream(voxel=voxel)
+        self.stream = CloudStream(voxel=voxel, crop=crop)
         self._clients: dict[str, asyncio.Queue[str | bytes]] = {}
         self._names = itertools.count(1)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -168,6 +172,16 @@ class ConsoleServer:
         either name)."""
         names = LOOPBACK[:2] if self.host in LOOPBACK else (self.host,)
         return {f"http://{n}:{self.port}" for n in names}
+
+    def crop_to(self, crop: CropRegion | None) -> None:
+        """Crop the clouds sent from now on to ``crop`` (None: the whole view); the next look's
+        cloud is sent whatever it holds."""
+        self.stream = CloudStream(
+            voxel=self.stream.voxel,
+            crop=crop,
+            threshold=self.stream.threshold,
+            tolerance=self.stream.tolerance,
+        )
 
     # --- running ----------------------------------------------------------------------------
 
