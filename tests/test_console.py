@@ -239,7 +239,7 @@ def test_a_waiting_decision_becomes_stop_when_the_server_shuts_down() -> None:
 
 def test_a_cloud_is_quantised_to_millimetres_and_sent_only_when_changed() -> None:
     """One point per voxel, positions within half a millimetre, colours kept; the same cloud
-    again gives nothing to send."""
+    again, or moved by less than a voxel, gives nothing to send; moved by four, it is sent."""
     from affordgrasp.console import CloudStream
 
     rng = np.random.default_rng(0)
@@ -255,7 +255,8 @@ def test_a_cloud_is_quantised_to_millimetres_and_sent_only_when_changed() -> Non
     stream = CloudStream(voxel=0.05)
     assert stream.update(points, colors, look=0) is not None
     assert stream.update(points, colors, look=1) is None
-    assert stream.update(points + 0.01, colors, look=2) is not None
+    assert stream.update(points + 0.01, colors, look=2) is None  # within a cell: noise
+    assert stream.update(points + np.array([0.2, 0.0, 0.0]), colors, look=3) is not None
 
 
 # --- with the simulated cell ----------------------------------------------------------------
