@@ -10,10 +10,22 @@ LOCK := requirements/lock.txt
 BENCH_LOCK := requirements/bench.txt
 COMPILE = $(BIN)/uv pip compile --quiet --generate-hashes --python-version 3.11 --no-header
 LATEST := .venv-latest
+# The console page's three.js, from the npm registry at the versions web/package-lock.json pins
+# (nothing third-party is in the repository; web/node_modules is git-ignored).
+WEB_STAMP := web/node_modules/.installed
 
-.PHONY: install demo test lint typecheck unit bench bench-install lock check-latest clean
+.PHONY: install chromium demo test lint typecheck unit bench bench-install lock check-latest clean
 
-install: $(STAMP)
+install: $(STAMP) $(WEB_STAMP) chromium
+
+# The page's browser tests drive Debian's Chromium (Playwright never downloads one here).
+chromium:
+	@command -v chromium >/dev/null || { apt-get update -qq && apt-get install -y -qq chromium; }
+
+$(WEB_STAMP): web/package-lock.json web/package.json
+	@command -v npm >/dev/null || { apt-get update -qq && apt-get install -y -qq npm; }
+	npm ci --prefix web --no-audit --no-fund
+	touch $(WEB_STAMP)
 
 # A new venv whenever the lock changes: what is installed is the lock, nothing left from before.
 # The package itself is built without build isolation, by the locked setuptools.
@@ -74,4 +86,4 @@ check-latest: install
 		--deselect tests/test_setup.py::test_every_installed_package_is_the_locked_version
 
 clean:
-	rm -rf $(VENV) $(LATEST) demo-output .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(LATEST) web/node_modules demo-output .pytest_cache .mypy_cache .ruff_cache

@@ -1,7 +1,14 @@
 """The console's web server: a Starlette app on uvicorn, run on a thread beside the robot loop.
 
 Routes: ``/ws`` (the websocket: commands in, offers, state, log and clouds out), ``/schema.json``
-(every message's JSON schema), ``/image/{look}.png`` (the current look's camera image) and ``/``.
+(every message's JSON schema), ``/image/{look}.png`` (the current look's camera image), ``/``
+(the page: ``console/web/index.html``, the token written into it), ``/page/console.js`` (the
+page's module) and ``/vendor/three/...`` (three.js's build and its ``examples/jsm`` addons, from
+``web/node_modules``, which ``make install`` fills with ``npm ci``).
+
+The page's modules load through an import map that names each third-party file with the token
+in its query, since a module's relative imports (``three.module.js`` imports
+``./three.core.js``) drop the query they were loaded with; the gate stays the same for them.
 
 The console commands a robot, so every request, HTTP or websocket, must carry the token, as
 ``?token=`` or an ``Authorization: Bearer`` header; without it the answer is 401 and nothing
@@ -19,12 +26,14 @@ import itertools
 import secrets
 import threading
 from collections.abc import AsyncIterator
-from urllib.parse import parse_qs
+from importlib import resources
+from pathlib import Path
+from urllib.parse import parse_qs, quote
 
 import uvicorn
 from starlette.applications import Starlette
 from starlette.requests import Request
-from starlette.responses import JSONResponse, PlainTextResponse, Response
+from starlette.responses import FileResponse, JSONResponse, PlainTextResponse, Response
 from starlette.routing import Route, WebSocketRoute
 from starlette.types import ASGIApp, Receive, Scope, Send
 from starlette.websockets import WebSocket, WebSocketDisconnect
@@ -44,6 +53,10 @@ from affordgrasp.errors import InputError
 
 QUEUE_SIZE = 1000  # messages waiting for one client before it is dropped (it may reconnect)
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+# The npm modules the page loads (web/package.json), beside src/ in the source tree.
+WEB_MODULES = Path(__file__).resolve().parents[3] / "web" / "node_modules"
+# The parts of the three package that are served: its build and its addons, JavaScript only.
+THREE_SERVED = ("build/", "examples/jsm/")
 
 
 def token_of(scope: Scope) -> str | None:
@@ -113,6 +126,8 @@ class ConsoleServer:
         crop: The part of the view the clouds keep (``_stream.CropRegion``: the known boxes,
             with a margin); None sends the whole view. A server started before the cell is
             built is given it with :meth:`crop_to`.
+        web_modules: The npm ``node_modules`` folder three.js is served from (default: the
+            source tree's ``web/node_modules``, which ``make install`` fills).
 
     Attributes:
         token: The token.
@@ -128,6 +143,7 @@ class ConsoleServer:
         token: str | None = None,
         voxel: float = 0.01,
         crop: CropRegion | None = None,
+        web_modules: Path | None = None,
     ) -> None:
         if not 0 <= port < 65536:
             raise InputError(f"a TCP port is 0-65535, got {port}")
@@ -137,6 +153,7 @@ class ConsoleServer:
         self.host, self.port = host, port
         self.token = token if token is not None else secrets.token_urlsafe(24)
         self.stream = CloudStream(voxel=voxel, crop=crop)
+        self.web_modules = Path(web_modules) if web_modules is not None else WEB_MODULES
         self._clients: dict[str, asyncio.Queue[str | bytes]] = {}
         self._names = itertools.count(1)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -148,6 +165,8 @@ class ConsoleServer:
             Starlette(
                 routes=[
                     Route("/", self._index),
+                    Route("/page/console.js", self._module),
+                    Route("/vendor/three/{path:path}", self._three),
                     Route("/schema.json", self._schema),
                     Route("/image/{look:int}.png", self._image_png),
                     WebSocketRoute("/ws", self._ws),
@@ -256,10 +275,29 @@ class ConsoleServer:
     # --- routes -----------------------------------------------------------------------------
 
     async def _index(self, request: Request) -> Response:
-        return PlainTextResponse(
-            "affordgrasp console: the browser page is not built yet. The websocket is /ws, the "
-            "messages' JSON schema /schema.json.\n"
-        )
+        """The page, with the token (percent-encoded: safe in HTML, JSON and URLs alike) in its
+        import map and for its websocket."""
+        html = _page_file("index.html").replace("{{token}}", quote(self.token, safe=""))
+        return Response(html, media_type="text/html", headers={"Cache-Control": "no-store"})
+
+    async def _module(self, request: Request) -> Response:
+        return Response(_page_file("console.js"), media_type="text/javascript")
+
+    async def _three(self, request: Request) -> Response:
+        """A file of the three package: only its build and addons, only JavaScript."""
+        rel = str(request.path_params["path"])
+        root = self.web_modules / "three"
+        if not root.is_dir():
+            return PlainTextResponse(
+                f"three.js is not installed in {self.web_modules}: run make install "
+                "(npm ci --prefix web)",
+                503,
+            )
+        path = (root / rel).resolve()
+        inside = path.is_relative_to(root.resolve())
+        if not (inside and rel.startswith(THREE_SERVED) and rel.endswith(".js") and path.is_file()):
+            return PlainTextResponse(f"no such file of three: {rel}", 404)
+        return FileResponse(path, media_type="text/javascript")
 
     async def _schema(self, request: Request) -> Response:
         return JSONResponse(message_schema())
@@ -324,3 +362,8 @@ class ConsoleServer:
                     await websocket.send_bytes(item)
                 else:
                     await websocket.send_text(item)
+
+
+def _page_file(name: str) -> str:
+    """One of the page's own files, shipped in the package (``console/web``)."""
+    return (resources.files("affordgrasp.console") / "web" / name).read_text(encoding="utf-8")

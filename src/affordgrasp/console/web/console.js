@@ -1,0 +1,257 @@
+// The operator console's page: the robot's point cloud and the offered grasps in a three.js view,
+// the operator's commands over the websocket (/ws). Messages are those of console/_messages.py
+// (their JSON schema is /schema.json); poses are in the robot frame (z up), metres, wxyz.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
+const BACKGROUND = 0x16181d;
+const COLOURS = { green: 0x22c55e, red: 0xef4444, unlabelled: 0xfacc15 };
+const FINGER = { thick: 0.012, deep: 0.02, long: 0.05 }; // m: a simple parallel hand
+const CLICK_SLOP_PX = 5; // a pointer that moved more than this dragged the view, did not click
+
+const $ = (id) => document.getElementById(id);
+const view = $('view');
+
+// --- the 3D view ----------------------------------------------------------------------------
+
+THREE.Object3D.DEFAULT_UP.set(0, 0, 1);
+// preserveDrawingBuffer: what is drawn can be read back (the page's tests count its pixels).
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(window.devicePixelRatio);
+renderer.setClearColor(BACKGROUND);
+view.appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+const camera = new THREE.PerspectiveCamera(50, 1, 0.01, 50);
+camera.position.set(-0.6, 0, 1.9); // behind and over the robot's head, looking ahead and down
+const controls = new OrbitControls(camera, renderer.domElement);
+controls.target.set(0.8, 0, 0.8);
+controls.update();
+scene.add(new THREE.AmbientLight(0xffffff, 1.5));
+const sun = new THREE.DirectionalLight(0xffffff, 1.5);
+sun.position.set(1, -1, 3);
+scene.add(sun);
+scene.add(new THREE.AxesHelper(0.2)); // the robot frame's origin
+const floor = new THREE.GridHelper(4, 40, 0x4b5563, 0x2e333b); // the floor, 10 cm cells
+floor.rotation.x = Math.PI / 2; // into the robot frame's xy plane
+scene.add(floor);
+
+const cloudMaterial = new THREE.PointsMaterial({ size: 0.012, vertexColors: true });
+const cloud = new THREE.Points(new THREE.BufferGeometry(), cloudMaterial);
+cloud.frustumCulled = false;
+scene.add(cloud);
+const hands = new THREE.Group();
+scene.add(hands);
+let framed = false; // the view is pointed at the first cloud once; the operator moves it after
+
+function resize() {
+  const w = view.clientWidth, h = view.clientHeight;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / Math.max(h, 1);
+  camera.updateProjectionMatrix();
+}
+new ResizeObserver(resize).observe(view);
+resize();
+renderer.setAnimationLoop(() => { controls.update(); renderer.render(scene, camera); });
+
+/** The binary cloud that follows a `cloud` message: n int16 mm xyz, then n uint8 RGB. */
+function showCloud(announced, buffer) {
+  const n = announced.points;
+  if (buffer.byteLength !== 9 * n) {
+    logLine('refused', `a cloud of ${n} points should be ${9 * n} bytes, got ${buffer.byteLength}`);
+    return;
+  }
+  const mm = new Int16Array(buffer, 0, 3 * n);
+  const xyz = new Float32Array(3 * n);
+  for (let i = 0; i < 3 * n; i++) xyz[i] = mm[i] / 1000;
+  const rgb = new Uint8Array(buffer.slice(6 * n));
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(xyz, 3));
+  g.setAttribute('color', new THREE.BufferAttribute(rgb, 3, true));
+  g.computeBoundingSphere();
+  cloud.geometry.dispose();
+  cloud.geometry = g;
+  cloudMaterial.size = 1.2 * announced.voxel;
+  if (!framed && n > 0) {
+    framed = true;
+    const c = g.boundingSphere.center;
+    controls.target.copy(c);
+    camera.position.set(c.x - 1.1, c.y - 0.35, c.z + 0.9);
+    controls.update();
+  }
+}
+
+/** A hand at the affordance: palm behind the grasp centre, two fingers opened to its width
+ * (approach along its z, closing along x), and an unseen box around it that takes the clicks. */
+function handOf(a) {
+  const colour = a.green === true ? COLOURS.green : a.green === false ? COLOURS.red : COLOURS.unlabelled;
+  const material = new THREE.MeshLambertMaterial({ color: colour });
+  const hand = new THREE.Group();
+  const { thick, deep, long } = FINGER;
+  for (const side of [-1, 1]) {
+    const finger = new THREE.Mesh(new THREE.BoxGeometry(thick, deep, long), material);
+    finger.position.set(side * (a.width / 2 + thick / 2), 0, -long / 2 + 0.01);
+    hand.add(finger);
+  }
+  const palm = new THREE.Mesh(new THREE.BoxGeometry(a.width + 2 * thick, deep * 1.5, thick), material);
+  palm.position.set(0, 0, -long + 0.01 - thick / 2);
+  hand.add(palm);
+  const pick = new THREE.Mesh(
+    new THREE.BoxGeometry(a.width + 2 * thick, deep * 1.5, long + thick),
+    new THREE.MeshBasicMaterial({ transparent: true, opacity: 0, depthWrite: false }),
+  );
+  pick.position.set(0, 0, -long / 2 + 0.01 - thick / 2);
+  hand.add(pick);
+  hand.position.set(...a.position);
+  const [w, x, y, z] = a.quaternion;
+  hand.quaternion.set(x, y, z, w);
+  hand.userData = { id: a.id, affordance: a, pick };
+  return hand;
+}
+
+function showHands(affordances, keep = null) {
+  for (const h of [...hands.children]) {
+    hands.remove(h);
+    h.traverse((o) => o.geometry && o.geometry.dispose());
+  }
+  for (const a of affordances) if (keep === null || a.id === keep) hands.add(handOf(a));
+}
+
+const raycaster = new THREE.Raycaster();
+/** The id of the hand under the client pixel (x, y), or null. */
+function pickAt(x, y) {
+  const r = renderer.domElement.getBoundingClientRect();
+  const ndc = new THREE.Vector2(((x - r.left) / r.width) * 2 - 1, -((y - r.top) / r.height) * 2 + 1);
+  raycaster.setFromCamera(ndc, camera);
+  const picks = hands.children.map((h) => h.userData.pick);
+  const hit = raycaster.intersectObjects(picks, false)[0];
+  return hit ? hit.object.parent.userData.id : null;
+}
+
+let down = null;
+renderer.domElement.addEventListener('pointerdown', (e) => { down = [e.clientX, e.clientY]; });
+renderer.domElement.addEventListener('pointerup', (e) => {
+  if (!down) return;
+  const moved = Math.hypot(e.clientX - down[0], e.clientY - down[1]);
+  down = null;
+  if (moved > CLICK_SLOP_PX) return;
+  const id = pickAt(e.clientX, e.clientY);
+  if (id !== null) {
+    chosen = id;
+    send({ type: 'choose', id });
+  }
+});
+
+// --- the link -------------------------------------------------------------------------------
+
+let ws = null;
+let lastMessage = null; // performance.now() of the last message received
+let pendingCloud = null; // the `cloud` announcement whose binary message comes next
+let offer = null;
+let chosen = null;
+let retry = 500;
+
+function connect() {
+  const scheme = location.protocol === 'https:' ? 'wss' : 'ws';
+  ws = new WebSocket(`${scheme}://${location.host}/ws?token=${TOKEN}`);
+  ws.binaryType = 'arraybuffer';
+  ws.onopen = () => { retry = 500; setLink('connected'); };
+  ws.onmessage = (e) => {
+    lastMessage = performance.now();
+    if (e.data instanceof ArrayBuffer) {
+      if (pendingCloud) showCloud(pendingCloud, e.data);
+      pendingCloud = null;
+      return;
+    }
+    receive(JSON.parse(e.data));
+  };
+  ws.onclose = () => {
+    setLink('reconnecting');
+    setTimeout(connect, retry);
+    retry = Math.min(retry * 2, 5000);
+  };
+}
+
+function send(message) {
+  if (ws && ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify(message));
+  else logLine('refused', `not connected: ${message.type} not sent`);
+}
+
+function receive(m) {
+  switch (m.type) {
+    case 'hello': break;
+    case 'offer':
+      offer = m;
+      chosen = m.chosen;
+      showHands(m.affordances);
+      $('st-offer').textContent = `look ${m.look}: ${m.affordances.length} hands` +
+        (m.awaiting ? ', waiting for your choice' : '');
+      break;
+    case 'state':
+      $('st-mode').textContent = m.mode;
+      $('mode').value = m.mode;
+      $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
+      if (m.phase === 'executing' && offer) showHands(offer.affordances, chosen);
+      if (m.phase === 'finished') showHands([]);
+      break;
+    case 'log':
+      for (const e of m.entries) {
+        logLine(e.outcome ?? e.kind, `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`, e.t);
+        if (e.kind === 'execution' || e.kind === 'pull') showHands([]);
+      }
+      break;
+    case 'refused': logLine('refused', `refused${m.of ? ` ${m.of}` : ''}: ${m.reason}`); break;
+    case 'cloud': pendingCloud = m; break;
+    default: logLine('refused', `unknown message ${m.type}`);
+  }
+}
+
+function logLine(cls, text, t = null) {
+  const li = document.createElement('li');
+  li.className = cls;
+  if (t !== null) {
+    const span = document.createElement('span');
+    span.className = 't';
+    span.textContent = `${t.toFixed(1)} s`;
+    li.appendChild(span);
+  }
+  li.appendChild(document.createTextNode(text));
+  const log = $('log');
+  log.appendChild(li);
+  log.scrollTop = log.scrollHeight;
+}
+
+function setLink(state) {
+  const el = $('st-link');
+  el.textContent = state;
+  el.className = state === 'connected' ? 'good' : 'bad';
+}
+
+setInterval(() => {
+  $('st-age').textContent = lastMessage === null ? '-' : `${((performance.now() - lastMessage) / 1000).toFixed(1)} s`;
+}, 250);
+
+$('clear').onclick = () => { showHands([]); send({ type: 'clear' }); };
+$('stop').onclick = () => send({ type: 'stop' });
+$('abort').onclick = () => send({ type: 'abort' });
+$('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
+
+// For the page's tests (and a curious operator's devtools): where things are on the screen.
+window.console_debug = {
+  scene, camera, renderer, cloud, hands, pickAt,
+  hands_shown: () => hands.children.map((h) => h.userData.affordance),
+  /** The client pixel (x, y) of hand `id`'s grasp centre, or null when it is not shown. */
+  screenOf(id) {
+    const h = hands.children.find((c) => c.userData.id === id);
+    if (!h) return null;
+    const p = new THREE.Vector3();
+    h.userData.pick.getWorldPosition(p);
+    p.project(camera);
+    const r = renderer.domElement.getBoundingClientRect();
+    return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
+  },
+  render: () => renderer.render(scene, camera),
+  link: () => ws,
+};
+
+connect();
