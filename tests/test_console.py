@@ -32,6 +32,7 @@ from affordgrasp.console._messages import (
     ServerMessage,
     StateMessage,
 )
+from affordgrasp.errors import InputError
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
 from affordgrasp.loop import Choose, Decision, Offer, Stop
@@ -148,6 +149,35 @@ def test_websocket_from_another_origin_is_refused(server: ConsoleServer) -> None
     c = Client(server, origin=f"http://127.0.0.1:{server.port}")  # type: ignore[arg-type]
     assert c.until(lambda m: m.type == "hello")
     c.close()
+
+
+def test_a_reverse_proxys_origin_is_accepted_only_when_allowed() -> None:
+    """Behind a reverse proxy that terminates TLS the page comes from the proxy's origin:
+    refused unless the server is told to allow it; a malformed allowed origin is refused at
+    once."""
+    proxy = "https://robot.example.org"
+    s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN, allow_origins=[proxy])
+    s.start()
+    try:
+        c = Client(s, origin=proxy)  # type: ignore[arg-type]
+        assert c.until(lambda m: m.type == "hello")
+        c.close()
+        with pytest.raises(InvalidStatus) as e:
+            Client(s, origin="https://other.example.org")  # type: ignore[arg-type]
+        assert e.value.response.status_code == 403
+    finally:
+        s.stop()
+    s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN)
+    s.start()
+    try:
+        with pytest.raises(InvalidStatus) as e:
+            Client(s, origin=proxy)  # type: ignore[arg-type]
+        assert e.value.response.status_code == 403
+    finally:
+        s.stop()
+    for bad in ("robot.example.org", "ftp://robot.example.org", "https://robot.example.org/ui"):
+        with pytest.raises(InputError, match="allowed origin"):
+            ConsoleServer(ConsoleOperator(), port=0, token=TOKEN, allow_origins=[bad])
 
 
 def test_a_malformed_message_is_refused_by_name_and_the_link_stays_usable(

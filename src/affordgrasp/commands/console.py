@@ -72,6 +72,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=0.01,
         help="downsampling grid of the clouds sent, m (default 0.01)",
     )
+    p.add_argument(
+        "--origin",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="another origin the page may be served from, e.g. https://robot.example.org "
+        "(a reverse proxy that terminates TLS); repeatable",
+    )
     p.add_argument("--out", metavar="RESULT.json", default=None, help="write the episode result")
     p.set_defaults(func=run)
 
@@ -87,7 +95,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--token must not be empty; leave it out to have one generated")
     operator = ConsoleOperator(mode=args.mode)
     server = ConsoleServer(
-        operator, host=args.host, port=args.port, token=args.token, voxel=args.voxel
+        operator,
+        host=args.host,
+        port=args.port,
+        token=args.token,
+        voxel=args.voxel,
+        allow_origins=args.origin,
     )
     if args.host not in LOOPBACK:
         print(

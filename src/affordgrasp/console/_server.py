@@ -25,7 +25,7 @@ import io
 import itertools
 import secrets
 import threading
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Sequence
 from importlib import resources
 from pathlib import Path
 from urllib.parse import parse_qs, quote
@@ -128,6 +128,8 @@ class ConsoleServer:
             built is given it with :meth:`crop_to`.
         web_modules: The npm ``node_modules`` folder three.js is served from (default: the
             source tree's ``web/node_modules``, which ``make install`` fills).
+        allow_origins: Other origins a websocket may come from, as ``https://host[:port]``:
+            a reverse proxy's that terminates TLS and serves the page under its own name.
 
     Attributes:
         token: The token.
@@ -144,9 +146,18 @@ class ConsoleServer:
         voxel: float = 0.01,
         crop: CropRegion | None = None,
         web_modules: Path | None = None,
+        allow_origins: Sequence[str] = (),
     ) -> None:
         if not 0 <= port < 65536:
             raise InputError(f"a TCP port is 0-65535, got {port}")
+        for o in allow_origins:
+            scheme, sep, rest = o.partition("://")
+            if scheme not in ("http", "https") or not sep or not rest or "/" in rest:
+                raise InputError(
+                    f"an allowed origin is scheme://host[:port] with http or https and no path, "
+                    f"got {o!r} (e.g. https://robot.example.org, the reverse proxy's address)"
+                )
+        self.allow_origins = tuple(allow_origins)
         if token is not None and not token.strip():
             raise InputError("the token must not be empty; leave it out to have one generated")
         self.operator = operator
@@ -188,9 +199,9 @@ class ConsoleServer:
 
     def origins(self) -> set[str]:
         """The origins a websocket may come from: the server's own (on loopback, under
-        either name)."""
+        either name) and ``allow_origins`` (a reverse proxy's, which serves the page)."""
         names = LOOPBACK[:2] if self.host in LOOPBACK else (self.host,)
-        return {f"http://{n}:{self.port}" for n in names}
+        return {f"http://{n}:{self.port}" for n in names} | set(self.allow_origins)
 
     def crop_to(self, crop: CropRegion | None) -> None:
         """Crop the clouds sent from now on to ``crop`` (None: the whole view); the next look's
