@@ -178,7 +178,7 @@ class ScriptedOperator:
                 out[i] = np.column_stack([u, v]).astype(np.float64)
         return out
 
-    # --- manual: a line along the topmost object ------------------------------------------
+    # --- manual: a line over the topmost object -------------------------------------------
 
     def _line(self, offer: Offer) -> Decision:
         objects = self._object_image(offer)
