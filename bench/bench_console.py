@@ -338,22 +338,14 @@ def report(f: Figures, *, seed: int, n_objects: int, object_set: str, voxel: flo
     return "\n".join(lines)
 
 
-def _voxel(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of metres, got {text!r}") from None
-    if not 0 < value <= 0.2:
-        raise argparse.ArgumentTypeError(f"must be in (0, 0.2] m, got {value}")
-    return value
-
-
 def main(argv: Sequence[str] | None = None) -> int:
+    from affordgrasp.commands.console import voxel as voxel_edge  # the command's own check
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--n-objects", type=int, default=6)
     ap.add_argument("--object-set", choices=("paper", "full"), default="paper")
-    ap.add_argument("--voxel", type=_voxel, default=0.01, help="m (default 0.01)")
+    ap.add_argument("--voxel", type=voxel_edge, default=0.01, help="m (default 0.01)")
     ap.add_argument("--json", metavar="OUT.json", help="also write the figures here")
     args = ap.parse_args(argv)
     if args.seed < 0 or args.n_objects < 1:

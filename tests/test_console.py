@@ -16,6 +16,7 @@ import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import ClientConnection, connect
 
+from _episode_thread import episode_on_thread
 from affordgrasp.affordances import GraspAffordance
 from affordgrasp.console import (
     ConsoleOperator,
@@ -292,41 +293,11 @@ def test_a_cloud_is_quantised_to_millimetres_and_sent_only_when_changed() -> Non
 # --- with the simulated cell ----------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def bar(tmp_path_factory: pytest.TempPathFactory) -> str:
-    """A 20 cm bar, 4.5 cm square: the easiest thing to pick out of a box."""
-    import trimesh
-
-    path = tmp_path_factory.mktemp("bar") / "bar.stl"
-    trimesh.creation.box([0.2, 0.045, 0.045]).export(path)
-    return str(path)
-
-
 def _episode(
     op: ConsoleOperator, bar: str, mode: str = "semi-autonomous"
 ) -> tuple[threading.Thread, list[Any]]:
     """One episode with the bar, the console its operator, on a thread."""
-    from affordgrasp.experiments import EpisodeConfig, run_episode
-
-    out: list[Any] = []
-
-    def run() -> None:
-        try:
-            out.append(
-                run_episode(
-                    seed=3,
-                    mode=mode,
-                    objects=[bar],
-                    operator=lambda cell, seed: op,
-                    config=EpisodeConfig(n_objects=1),
-                )
-            )
-        except BaseException as e:  # the test reports it
-            out.append(e)
-
-    t = threading.Thread(target=run, daemon=True, name="episode")
-    t.start()
-    return t, out
+    return episode_on_thread(lambda cell, seed: op, bar, mode=mode)
 
 
 def _stop_when_asked(c: Client, episode: threading.Thread, timeout_s: float = 240) -> None:

@@ -13,6 +13,7 @@ from typing import Any
 import playwright.sync_api as playwright_api
 import pytest
 
+from _episode_thread import episode_on_thread
 from affordgrasp.console import ConsoleOperator, ConsoleServer
 
 TOKEN = "page-test-token"
@@ -116,45 +117,16 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
 # --- with the simulated cell ----------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def bar(tmp_path_factory: pytest.TempPathFactory) -> str:
-    """A 20 cm bar, 4.5 cm square: the easiest thing to pick out of a box."""
-    import trimesh
-
-    path = tmp_path_factory.mktemp("bar") / "bar.stl"
-    trimesh.creation.box([0.2, 0.045, 0.045]).export(path)
-    return str(path)
-
-
 def _episode(s: ConsoleServer, bar: str) -> tuple[threading.Thread, list[Any]]:
     """One semi-autonomous episode with the bar, the console its operator, on a thread; the
     clouds cropped to the cell's boxes as ``affordgrasp console --sim`` does."""
     from affordgrasp.console import CropRegion
-    from affordgrasp.experiments import EpisodeConfig, run_episode
-
-    out: list[Any] = []
 
     def factory(cell: Any, seed: int) -> ConsoleOperator:
         s.crop_to(CropRegion((cell.source_box, cell.target_box)))
         return s.operator
 
-    def run() -> None:
-        try:
-            out.append(
-                run_episode(
-                    seed=3,
-                    mode="semi-autonomous",
-                    objects=[bar],
-                    operator=factory,
-                    config=EpisodeConfig(n_objects=1),
-                )
-            )
-        except BaseException as e:  # the test reports it
-            out.append(e)
-
-    t = threading.Thread(target=run, daemon=True, name="episode")
-    t.start()
-    return t, out
+    return episode_on_thread(factory, bar)
 
 
 def _end(page: Any, episode: threading.Thread, timeout_s: float = 240) -> None:

@@ -13,7 +13,6 @@ from typing import Any
 import mujoco
 import numpy as np
 import pytest
-import trimesh
 
 from affordgrasp.execution import ArmKinematics
 from affordgrasp.execution._config import Phase
@@ -39,14 +38,6 @@ from affordgrasp.sim.objects import load_object
 from affordgrasp.sim.sim_robot import SimRobot
 
 pytestmark = pytest.mark.sim
-
-
-@pytest.fixture(scope="module")
-def bar(tmp_path_factory: pytest.TempPathFactory) -> str:
-    """A 20 cm bar, 4.5 cm square: the easiest thing to pick out of a box."""
-    path = tmp_path_factory.mktemp("bar") / "bar.stl"
-    trimesh.creation.box([0.2, 0.045, 0.045]).export(path)
-    return str(path)
 
 
 @dataclass
