@@ -2,13 +2,14 @@
 
 Routes: ``/ws`` (the websocket: commands in, offers, state, log and clouds out), ``/schema.json``
 (every message's JSON schema), ``/image/{look}.png`` (the current look's camera image), ``/``
-(the page: ``console/web/index.html``, the token written into it), ``/page/console.js`` (the
-page's module) and ``/vendor/three/...`` (three.js's build and its ``examples/jsm`` addons, from
-``web/node_modules``, which ``make install`` fills with ``npm ci``).
+(the page: ``console/web/index.html``, the token written into it), ``/page/NAME.js`` (the
+page's own modules) and ``/vendor/PACKAGE/...`` (the npm packages' modules the page uses, from
+``web/node_modules``, which ``make install`` fills with ``npm ci``; ``_modules.SERVED`` says
+which parts of them).
 
-The page's modules load through an import map that names each third-party file with the token
-in its query, since a module's relative imports (``three.module.js`` imports
-``./three.core.js``) drop the query they were loaded with; the gate stays the same for them.
+The page's modules load through an import map that names each of them with the token in its
+query (``_modules.ModuleMap``), since a module's imports drop the query it was loaded with; the
+gate stays the same for them.
 
 The console commands a robot, so every request, HTTP or websocket, must carry the token, as
 ``?token=`` or an ``Authorization: Bearer`` header; without it the answer is 401 and nothing
@@ -26,7 +27,6 @@ import itertools
 import secrets
 import threading
 from collections.abc import AsyncIterator, Sequence
-from importlib import resources
 from pathlib import Path
 from urllib.parse import parse_qs, quote
 
@@ -47,6 +47,13 @@ from affordgrasp.console._messages import (
     message_schema,
     parse_client,
 )
+from affordgrasp.console._modules import (
+    SERVED,
+    ModuleMap,
+    page_file,
+    page_module_names,
+    vendor_path,
+)
 from affordgrasp.console._operator import ConsoleOperator
 from affordgrasp.console._stream import CloudStream, CropRegion
 from affordgrasp.errors import InputError
@@ -55,8 +62,6 @@ QUEUE_SIZE = 1000  # messages waiting for one client before it is dropped (it ma
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 # The npm modules the page loads (web/package.json), beside src/ in the source tree.
 WEB_MODULES = Path(__file__).resolve().parents[3] / "web" / "node_modules"
-# The parts of the three package that are served: its build and its addons, JavaScript only.
-THREE_SERVED = ("build/", "examples/jsm/")
 
 
 def token_of(scope: Scope) -> str | None:
@@ -126,8 +131,8 @@ class ConsoleServer:
         crop: The part of the view the clouds keep (``_stream.CropRegion``: the known boxes,
             with a margin); None sends the whole view. A server started before the cell is
             built is given it with :meth:`crop_to`.
-        web_modules: The npm ``node_modules`` folder three.js is served from (default: the
-            source tree's ``web/node_modules``, which ``make install`` fills).
+        web_modules: The npm ``node_modules`` folder the page's packages are served from
+            (default: the source tree's ``web/node_modules``, which ``make install`` fills).
         allow_origins: Other origins a websocket may come from, as ``https://host[:port]``:
             a reverse proxy's that terminates TLS and serves the page under its own name.
 
@@ -172,12 +177,13 @@ class ConsoleServer:
         self._thread: threading.Thread | None = None
         self._cloud_look = -1
         self._image: tuple[int, bytes] | None = None
+        self._modules: ModuleMap | None = None
         self.app = _Gate(
             Starlette(
                 routes=[
                     Route("/", self._index),
-                    Route("/page/console.js", self._module),
-                    Route("/vendor/three/{path:path}", self._three),
+                    Route("/page/{name}", self._module),
+                    Route("/vendor/{path:path}", self._vendor),
                     Route("/schema.json", self._schema),
                     Route("/image/{look:int}.png", self._image_png),
                     WebSocketRoute("/ws", self._ws),
@@ -288,26 +294,32 @@ class ConsoleServer:
     async def _index(self, request: Request) -> Response:
         """The page, with the token (percent-encoded: safe in HTML, JSON and URLs alike) in its
         import map and for its websocket."""
-        html = _page_file("index.html").replace("{{token}}", quote(self.token, safe=""))
+        if self._modules is None:
+            self._modules = ModuleMap.build(self.web_modules)
+        imports = self._modules.import_map(self.token)
+        html = page_file("index.html").replace("{{importmap}}", imports)
+        html = html.replace("{{token}}", quote(self.token, safe=""))
         return Response(html, media_type="text/html", headers={"Cache-Control": "no-store"})
 
     async def _module(self, request: Request) -> Response:
-        return Response(_page_file("console.js"), media_type="text/javascript")
+        name = str(request.path_params["name"])
+        if name not in page_module_names():
+            return PlainTextResponse(f"no such module of the page: {name}", 404)
+        return Response(page_file(name), media_type="text/javascript")
 
-    async def _three(self, request: Request) -> Response:
-        """A file of the three package: only its build and addons, only JavaScript."""
+    async def _vendor(self, request: Request) -> Response:
+        """A module of an npm package the page uses: only the parts ``_modules.SERVED`` names."""
         rel = str(request.path_params["path"])
-        root = self.web_modules / "three"
-        if not root.is_dir():
+        package = rel.partition("/")[0]
+        if package in SERVED and not (self.web_modules / package).is_dir():
             return PlainTextResponse(
-                f"three.js is not installed in {self.web_modules}: run make install "
+                f"{package} is not installed in {self.web_modules}: run make install "
                 "(npm ci --prefix web)",
                 503,
             )
-        path = (root / rel).resolve()
-        inside = path.is_relative_to(root.resolve())
-        if not (inside and rel.startswith(THREE_SERVED) and rel.endswith(".js") and path.is_file()):
-            return PlainTextResponse(f"no such file of three: {rel}", 404)
+        path = vendor_path(self.web_modules, rel)
+        if path is None:
+            return PlainTextResponse(f"no such module served: {rel}", 404)
         return FileResponse(path, media_type="text/javascript")
 
     async def _schema(self, request: Request) -> Response:
@@ -373,8 +385,3 @@ class ConsoleServer:
                     await websocket.send_bytes(item)
                 else:
                     await websocket.send_text(item)
-
-
-def _page_file(name: str) -> str:
-    """One of the page's own files, shipped in the package (``console/web``)."""
-    return (resources.files("affordgrasp.console") / "web" / name).read_text(encoding="utf-8")
