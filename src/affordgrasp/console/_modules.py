@@ -127,24 +127,23 @@ class ModuleMap:
 
     def _resolve(self, importer: str, spec: str) -> str | None:
         """The URL path ``spec`` imported by ``importer`` names, or None when it is nowhere."""
-        if spec.startswith(("./", "../", "/")):
-            target = posixpath.normpath(posixpath.join(posixpath.dirname(importer), spec))
-        else:
-            target = None
-            for key, value in BARE.items():
-                if spec == key or (key.endswith("/") and spec.startswith(key)):
-                    target = VENDOR + value + (spec[len(key) :] if key.endswith("/") else "")
-                    break
-            if target is None:
-                return None
-            self.bare[spec] = target
-        exists = (
-            target[len(PAGE) :] in page_module_names()
-            if target.startswith(PAGE)
-            else target.startswith(VENDOR)
-            and vendor_path(self.web_modules, target[len(VENDOR) :]) is not None
+        relative = spec.startswith(("./", "../", "/"))
+        target = (
+            posixpath.normpath(posixpath.join(posixpath.dirname(importer), spec))
+            if relative
+            else _bare(spec)
         )
-        return target if exists else None
+        if target is None or not self._exists(target):
+            return None
+        if not relative:
+            self.bare[spec] = target
+        return target
+
+    def _exists(self, url: str) -> bool:
+        if url.startswith(PAGE):
+            return url[len(PAGE) :] in page_module_names()
+        rel = url[len(VENDOR) :]
+        return url.startswith(VENDOR) and vendor_path(self.web_modules, rel) is not None
 
     def import_map(self, token: str) -> str:
         """The page's ``<script type="importmap">`` body: every module with the token."""
@@ -152,3 +151,13 @@ class ModuleMap:
         imports = {spec: url + q for spec, url in sorted(self.bare.items())}
         imports |= {url: url + q for url in sorted(self.urls)}
         return json.dumps({"imports": imports}, indent=1)
+
+
+def _bare(spec: str) -> str | None:
+    """The URL path a bare specifier stands for (``BARE``), or None for an unknown one."""
+    for key, value in BARE.items():
+        if spec == key:
+            return VENDOR + value
+        if key.endswith("/") and spec.startswith(key):
+            return VENDOR + value + spec[len(key) :]
+    return None
