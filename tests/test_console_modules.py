@@ -31,11 +31,12 @@ import { A,
   B } from "./a.js";
 export { C } from '../c.js';
 import './side-effect.js';
+if (emulate) { const { XRDevice } = await import('iwer'); }
 // import { D } from './commented.js';
 /* import E from './blocked.js'; */
 const url = 'http://example.org/x.js'; const s = "import nothing from './no.js'";
 """
-    assert imports_of(source) == ["three", "./a.js", "../c.js", "./side-effect.js"]
+    assert imports_of(source) == ["three", "./a.js", "../c.js", "./side-effect.js", "iwer"]
 
 
 def test_only_the_served_folders_javascript_is_served(tmp_path: Path) -> None:

@@ -4,7 +4,7 @@ Every request to the console must carry the token, and a module's imports drop t
 was loaded with: ``three.module.js?token=T`` imports ``./three.core.js``, which the browser asks
 for without it. So the page's import map names every module the page may load, its own and
 the npm packages', with its URL and the token. :class:`ModuleMap` finds them by following the
-static ``import`` and ``export ... from`` statements from the page's entry module, once.
+``import`` and ``export ... from`` statements from the page's entry module, once.
 
 What is served of the npm packages (``web/node_modules``, filled by ``make install``) is
 :data:`SERVED`: JavaScript files under these folders only, never a package's other files.
@@ -39,9 +39,11 @@ PAGE = "/page/"  # the page's own modules (console/web/*.js)
 VENDOR = "/vendor/"  # the npm packages' files
 ENTRY = "console.js"
 
-# A static import's specifier: `import x from 's'`, `import 's'`, `export ... from 's'`.
+# A static import's specifier: `import x from 's'`, `import 's'`, `export ... from 's'`; and a
+# dynamic import of a string literal, `import('s')` (a module the page loads only when needed).
 _IMPORT = re.compile(
-    r"""(?:^|[;\n}])\s*(?:import|export)\s*(?:[\w*{}\s,$]+?\sfrom\s*)?(['"])([^'"\n]+)\1""",
+    r"""(?:^|[;\n}])\s*(?:import|export)\s*(?:[\w*{}\s,$]+?\sfrom\s*)?(['"])([^'"\n]+)\1"""
+    r"""|\bimport\(\s*(['"])([^'"\n]+)\3\s*\)""",
 )
 
 
@@ -70,8 +72,9 @@ def vendor_path(web_modules: Path, rel: str) -> Path | None:
 
 
 def imports_of(source: str) -> list[str]:
-    """The specifiers of a module's static imports and re-exports, in order."""
-    return [m.group(2) for m in _IMPORT.finditer(_strip_comments(source))]
+    """The specifiers of a module's imports and re-exports (dynamic ones of a literal too), in
+    order."""
+    return [m.group(2) or m.group(4) for m in _IMPORT.finditer(_strip_comments(source))]
 
 
 def _strip_comments(source: str) -> str:

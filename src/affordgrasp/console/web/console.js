@@ -22,6 +22,10 @@ renderer.setPixelRatio(window.devicePixelRatio);
 renderer.setClearColor(BACKGROUND);
 view.appendChild(renderer.domElement);
 const scene = new THREE.Scene();
+// Everything drawn in the robot (odometry) frame hangs from `world`: the scene's frame outside
+// VR. A VR session (y up) turns it to stand upright around the operator.
+const world = new THREE.Group();
+scene.add(world);
 const camera = new THREE.PerspectiveCamera(50, 1, 0.01, 50);
 camera.position.set(-0.6, 0, 1.9); // behind and over the robot's head, looking ahead and down
 const controls = new OrbitControls(camera, renderer.domElement);
@@ -31,17 +35,17 @@ scene.add(new THREE.AmbientLight(0xffffff, 1.5));
 const sun = new THREE.DirectionalLight(0xffffff, 1.5);
 sun.position.set(1, -1, 3);
 scene.add(sun);
-scene.add(new THREE.AxesHelper(0.2)); // the robot frame's origin
+world.add(new THREE.AxesHelper(0.2)); // the robot frame's origin
 const floor = new THREE.GridHelper(4, 40, 0x4b5563, 0x2e333b); // the floor, 10 cm cells
 floor.rotation.x = Math.PI / 2; // into the robot frame's xy plane
-scene.add(floor);
+world.add(floor);
 
 const cloudMaterial = new THREE.PointsMaterial({ size: 0.012, vertexColors: true });
 const cloud = new THREE.Points(new THREE.BufferGeometry(), cloudMaterial);
 cloud.frustumCulled = false;
-scene.add(cloud);
+world.add(cloud);
 const hands = new THREE.Group();
-scene.add(hands);
+world.add(hands);
 let framed = false; // the view is pointed at the first cloud once; the operator moves it after
 
 function resize() {
@@ -238,7 +242,7 @@ $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
 window.console_debug = {
-  scene, camera, renderer, cloud, hands, pickAt,
+  scene, world, camera, renderer, cloud, hands, pickAt,
   hands_shown: () => hands.children.map((h) => h.userData.affordance),
   /** The client pixel (x, y) of hand `id`'s grasp centre, or null when it is not shown. */
   screenOf(id) {
