@@ -5,77 +5,20 @@ the simulated cell behind it. What the canvas shows is checked by its pixels."""
 from __future__ import annotations
 
 import os
-import threading
-import time
-from collections.abc import Iterator
 from typing import Any
 
-import playwright.sync_api as playwright_api
 import pytest
 
-from _episode_thread import episode_on_thread
-from affordgrasp.console import ConsoleOperator, ConsoleServer
-
-TOKEN = "page-test-token"
-CHROMIUM = "/usr/bin/chromium"
-# Headless, WebGL in software (without --enable-unsafe-swiftshader it silently draws nothing),
-# nothing fetched in the background, and loopback never sent to the machine's HTTP proxy.
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--enable-unsafe-swiftshader",
-    "--use-angle=swiftshader",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--no-proxy-server",
-]
-# Pixels of the canvas that differ from its background (#16181d) by more than this, summed over
-# R, G and B, are drawn ones.
-COUNT_DRAWN = """() => {
-  const d = window.console_debug, c = d.renderer.domElement;
-  d.render();  // now, into the preserved drawing buffer: read in the same task
-  const t = document.createElement('canvas');
-  t.width = c.width; t.height = c.height;
-  const x = t.getContext('2d');
-  x.drawImage(c, 0, 0);
-  const px = x.getImageData(0, 0, t.width, t.height).data;
-  let n = 0;
-  for (let i = 0; i < px.length; i += 4)
-    if (Math.abs(px[i] - 0x16) + Math.abs(px[i + 1] - 0x18) + Math.abs(px[i + 2] - 0x1d) > 30) n++;
-  return n;
-}"""
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
-    if not os.access(CHROMIUM, os.X_OK):
-        pytest.fail(f"{CHROMIUM} is missing: make install installs Debian's chromium")
-    with playwright_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
-
-
-@pytest.fixture
-def server() -> Iterator[ConsoleServer]:
-    s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN)
-    s.start()
-    yield s
-    s.stop()
-
-
-def _open(browser: Any, s: ConsoleServer) -> Any:
-    """A page of the console, its errors collected (``page.errors``)."""
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
-    page.errors = []
-    page.on("pageerror", lambda e: page.errors.append(str(e)))
-    response = page.goto(f"http://127.0.0.1:{s.port}/?token={TOKEN}")
-    assert response is not None and response.status == 200
-    page.wait_for_function("window.console_debug !== undefined", timeout=10_000)
-    return page
-
+from _browser import (
+    COUNT_DRAWN,
+    TOKEN,
+    clickable_green,
+    end_episode,
+    episode,
+    open_page,
+    wait_for_choice,
+)
+from affordgrasp.console import ConsoleServer
 
 # --- without the cell -----------------------------------------------------------------------
 
@@ -101,7 +44,7 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
 ) -> None:
     """The page loads three.js through its import map, draws (the floor's grid) and says
     it is connected; a dropped websocket is reopened by itself."""
-    page = _open(browser, server)
+    page = open_page(browser, server)
     page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
     assert page.inner_text("#st-mode") == "semi-autonomous"
     assert page.evaluate(COUNT_DRAWN) > 0
@@ -117,42 +60,6 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
 # --- with the simulated cell ----------------------------------------------------------------
 
 
-def _episode(s: ConsoleServer, bar: str) -> tuple[threading.Thread, list[Any]]:
-    """One semi-autonomous episode with the bar, the console its operator, on a thread; the
-    clouds cropped to the cell's boxes as ``affordgrasp console --sim`` does."""
-    from affordgrasp.console import CropRegion
-
-    def factory(cell: Any, seed: int) -> ConsoleOperator:
-        s.crop_to(CropRegion((cell.source_box, cell.target_box)))
-        return s.operator
-
-    return episode_on_thread(factory, bar)
-
-
-def _end(page: Any, episode: threading.Thread, timeout_s: float = 240) -> None:
-    """Press Stop whenever the robot asks for a decision, until the episode ends."""
-    end = time.monotonic() + timeout_s
-    while episode.is_alive() and time.monotonic() < end:
-        if "waiting for your choice" in page.inner_text("#st-offer"):
-            page.click("#stop")
-        episode.join(timeout=1)
-    assert not episode.is_alive(), "the episode did not end"
-
-
-def _clickable_green(page: Any) -> tuple[int, dict[str, float]]:
-    """A green hand and the screen point where a click reaches it (not another hand)."""
-    ids = page.evaluate(
-        "window.console_debug.hands_shown().filter((a) => a.green).map((a) => a.id)"
-    )
-    assert ids, "the bar should get a green hand"
-    for i in reversed(ids):
-        at = page.evaluate(f"window.console_debug.screenOf({i})")
-        inside = at is not None and 0 < at["x"] < 1280 - 320 and 30 < at["y"] < 800
-        if inside and page.evaluate(f"window.console_debug.pickAt({at['x']}, {at['y']})") == i:
-            return i, at
-    raise AssertionError(f"no green hand of {ids} is clickable in view")
-
-
 @pytest.mark.sim
 def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     browser: Any, server: ConsoleServer, bar: str
@@ -160,8 +67,8 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     """The first cloud shows on the canvas (its pixels, counted with and without it); a click
     on a green hand, at the point three.js projects it to, makes the robot execute that very
     grasp, and the page's log shows the execution's outcome."""
-    page = _open(browser, server)
-    t, out = _episode(server, bar)
+    page = open_page(browser, server)
+    t, out = episode(server, bar)
     page.wait_for_function(
         "window.console_debug.cloud.geometry.getAttribute('position')?.count > 0"
         " && window.console_debug.hands_shown().length > 0",
@@ -181,7 +88,7 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     page.wait_for_function(
         "document.getElementById('st-offer').textContent.includes('waiting')", timeout=60_000
     )
-    chosen, at = _clickable_green(page)
+    chosen, at = clickable_green(page)
     page.mouse.click(at["x"], at["y"])
     page.wait_for_function(
         "document.getElementById('st-phase').textContent.includes('(')", timeout=60_000
@@ -193,7 +100,7 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     outcome.first.wait_for(timeout=240_000)
     text = outcome.first.inner_text()
     assert "execution" in text
-    _end(page, t)
+    end_episode(page, t)
     (result,) = out
     assert not isinstance(result, BaseException), result
     assert result.grasp_executions == 1
@@ -208,22 +115,17 @@ def test_the_abort_button_stops_a_running_grasp(
     browser: Any, server: ConsoleServer, bar: str
 ) -> None:
     """Abort pressed while the arm moves ends the execution as aborted, and the log says so."""
-    page = _open(browser, server)
-    t, out = _episode(server, bar)
-    page.wait_for_function(
-        "document.getElementById('st-offer').textContent.includes('waiting')"
-        " && window.console_debug.hands_shown().length > 0",
-        timeout=240_000,
-        polling=500,
-    )
-    _, at = _clickable_green(page)
+    page = open_page(browser, server)
+    t, out = episode(server, bar)
+    wait_for_choice(page)
+    _, at = clickable_green(page)
     page.mouse.click(at["x"], at["y"])
     page.wait_for_function(
         "document.getElementById('st-phase').textContent.includes('(')", timeout=60_000
     )
     page.click("#abort")
     page.locator("#log li.aborted").first.wait_for(timeout=240_000)
-    _end(page, t)
+    end_episode(page, t)
     (result,) = out
     assert not isinstance(result, BaseException), result
     assert [g.success for g in result.grasps] == [False]

@@ -3,6 +3,7 @@
 // (their JSON schema is /schema.json); poses are in the robot frame (z up), metres, wxyz.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { installXR } from './xr.js';
 
 const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
 const BACKGROUND = 0x16181d;
@@ -56,7 +57,13 @@ function resize() {
 }
 new ResizeObserver(resize).observe(view);
 resize();
-renderer.setAnimationLoop(() => { controls.update(); renderer.render(scene, camera); });
+// In VR the headset drives the camera (renderer.xr); xr.update polls the controllers' buttons.
+const xr = installXR({ renderer, scene, camera, controls, world, hands, choose, clear, abort, log: logLine });
+renderer.setAnimationLoop((time, frame) => {
+  if (!renderer.xr.isPresenting) controls.update();
+  xr.update(frame);
+  renderer.render(scene, camera);
+});
 
 /** The binary cloud that follows a `cloud` message: n int16 mm xyz, then n uint8 RGB. */
 function showCloud(announced, buffer) {
@@ -140,11 +147,17 @@ renderer.domElement.addEventListener('pointerup', (e) => {
   down = null;
   if (moved > CLICK_SLOP_PX) return;
   const id = pickAt(e.clientX, e.clientY);
-  if (id !== null) {
-    chosen = id;
-    send({ type: 'choose', id });
-  }
+  if (id !== null) choose(id);
 });
+
+// --- the operator's commands (the buttons, a click, and in VR the controllers) --------------
+
+function choose(id) {
+  chosen = id;
+  send({ type: 'choose', id });
+}
+function clear() { showHands([]); send({ type: 'clear' }); }
+function abort() { send({ type: 'abort' }); }
 
 // --- the link -------------------------------------------------------------------------------
 
@@ -235,9 +248,9 @@ setInterval(() => {
   $('st-age').textContent = lastMessage === null ? '-' : `${((performance.now() - lastMessage) / 1000).toFixed(1)} s`;
 }, 250);
 
-$('clear').onclick = () => { showHands([]); send({ type: 'clear' }); };
+$('clear').onclick = clear;
 $('stop').onclick = () => send({ type: 'stop' });
-$('abort').onclick = () => send({ type: 'abort' });
+$('abort').onclick = abort;
 $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
@@ -256,6 +269,7 @@ window.console_debug = {
   },
   render: () => renderer.render(scene, camera),
   link: () => ws,
+  xr: xr.debug,
 };
 
 connect();

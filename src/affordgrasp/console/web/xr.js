@@ -1,0 +1,183 @@
+// The console in VR, through WebXR: an Enter VR button (shown only where immersive-vr is
+// supported), the robot-frame `world` stood upright around the operator while presenting, and
+// two controllers whose rays pick hands. The trigger on a hand chooses it (as a click does);
+// A or X clears the hands (the Clear button), B or Y aborts (the Abort button): the xr-standard
+// mapping of Meta's Touch controllers, buttons 4 and 5. With `xr=emulate` in the page's URL,
+// Meta's emulator IWER stands in for a headset (an operator without one, and the page's tests).
+import * as THREE from 'three';
+
+// Where the operator stands in VR, in the robot frame (metres, z up): beside the source box on
+// the robot's left, facing it (robot -y), its near half within arm's reach, the robot to the
+// right and the target box beyond it. Tuned to the simulated cell (box centre 0.66, 0, 0.91).
+const STANCE = { at: new THREE.Vector3(0.66, 0.85, 0), facing: new THREE.Vector3(0, -1, 0) };
+const BUTTON = { clear: [4], abort: [5] }; // xr-standard indices: A/X = 4, B/Y = 5 on Touch
+const RAY_M = 3; // length of a controller's ray that hits nothing
+const RAY_COLOUR = 0xe5e7eb;
+
+/** The rotation (robot frame -> local-floor, y up) and offset that put the operator at STANCE:
+ * their right is scene +x, up +y, forward -z. */
+function worldPoseInFloor() {
+  const up = new THREE.Vector3(0, 0, 1);
+  const forward = STANCE.facing.clone().setZ(0).normalize();
+  const right = new THREE.Vector3().crossVectors(forward, up);
+  const m = new THREE.Matrix4().set(
+    right.x, right.y, right.z, 0,
+    up.x, up.y, up.z, 0,
+    -forward.x, -forward.y, -forward.z, 0,
+    0, 0, 0, 1,
+  );
+  const quaternion = new THREE.Quaternion().setFromRotationMatrix(m);
+  const position = STANCE.at.clone().applyQuaternion(quaternion).negate();
+  return { position, quaternion };
+}
+
+/** A controller's visible ray: a line along its -z, cut where it meets a hand. */
+function rayOf() {
+  const g = new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(), new THREE.Vector3(0, 0, -1)]);
+  const line = new THREE.Line(g, new THREE.LineBasicMaterial({ color: RAY_COLOUR }));
+  line.scale.z = RAY_M;
+  line.frustumCulled = false;
+  return line;
+}
+
+/** Meta's WebXR emulator (IWER, a Quest 3 with Touch controllers) over navigator.xr, or null
+ * unless the page's URL asks for it with `xr=emulate`. Installed before anything asks
+ * navigator.xr what it supports. */
+async function emulatorIfAsked(log) {
+  if (new URLSearchParams(location.search).get('xr') !== 'emulate') return null;
+  try {
+    const { XRDevice, metaQuest3 } = await import('iwer');
+    const device = new XRDevice(metaQuest3);
+    device.installRuntime({ forceInstall: true });
+    // The emulator draws the session over the whole window: the status line and the side
+    // panel (log, buttons, Exit VR) stay above it.
+    document.body.classList.add('xr-emulated');
+    return device;
+  } catch (e) {
+    log('refused', `the WebXR emulator did not load: ${e}`);
+    return null;
+  }
+}
+
+/**
+ * VR for the page. `page` gives what it shares: renderer, scene, camera, controls (the
+ * OrbitControls, whose camera is put back after a session), world (the robot-frame group),
+ * hands (the hands group; each hand's userData has its id and its pick box), and the operator's
+ * commands choose(id), clear() and abort(), and log(cls, text). Returns `update(frame)`, to call
+ * in the animation loop before rendering (it polls the controllers' buttons), and `debug`, for
+ * the page's tests.
+ */
+export function installXR(page) {
+  const { renderer, scene, camera, controls, world, hands } = page;
+  renderer.xr.enabled = true;
+  // For the page's tests: the emulated device (with xr=emulate), whether immersive-vr is
+  // supported once known, and which hand each controller's ray is on (by handedness).
+  const debug = {
+    xrDevice: null,
+    supported: null,
+    aimedAt: () => Object.fromEntries(controllers.filter((c) => c.userData.source)
+      .map((c) => [c.userData.source.handedness, c.userData.hovered])),
+  };
+  const button = document.getElementById('xr');
+  const raycaster = new THREE.Raycaster();
+
+  /** The id of the hand the controller's ray meets first, and how far, or null. */
+  function aimed(controller) {
+    raycaster.setFromXRController(controller);
+    const picks = hands.children.map((h) => h.userData.pick);
+    const hit = raycaster.intersectObjects(picks, false)[0];
+    return hit ? { id: hit.object.parent.userData.id, distance: hit.distance } : null;
+  }
+
+  const controllers = [0, 1].map((i) => {
+    const controller = renderer.xr.getController(i);
+    // source: the XRInputSource while connected; pressed: its buttons at the last frame.
+    controller.userData = { source: null, hovered: null, pressed: [] };
+    controller.add(rayOf());
+    controller.addEventListener('connected', (e) => { controller.userData.source = e.data; });
+    controller.addEventListener('disconnected', () => { controller.userData.source = null; });
+    controller.addEventListener('select', () => {
+      const hit = aimed(controller);
+      if (hit === null) return;
+      page.choose(hit.id);
+      pulse(controller.userData.source);
+    });
+    scene.add(controller);
+    return controller;
+  });
+
+  /** A short buzz of the controller that chose, where it has a vibration motor. */
+  function pulse(source) {
+    const actuator = source?.gamepad?.hapticActuators?.[0];
+    if (actuator?.pulse) actuator.pulse(0.6, 60).catch(() => {});
+  }
+
+  /** Each frame while presenting: the rays cut at the hand they meet, and the buttons' presses
+   * (a button acts once as it goes down, not for as long as it is held). */
+  function update(frame) {
+    if (!renderer.xr.isPresenting) return;
+    for (const c of controllers) {
+      const hit = c.userData.source === null ? null : aimed(c);
+      c.userData.hovered = hit?.id ?? null;
+      c.children[0].scale.z = hit ? hit.distance : RAY_M;
+      const gamepad = c.userData.source?.gamepad;
+      if (!gamepad) continue;
+      const now = gamepad.buttons.map((b) => b.pressed);
+      const before = c.userData.pressed;
+      const went = (i) => now[i] && !before[i];
+      if (BUTTON.clear.some(went)) page.clear();
+      if (BUTTON.abort.some(went)) page.abort();
+      c.userData.pressed = now;
+    }
+  }
+
+  // While presenting, the robot frame stands upright (z up -> y up) around the operator; the
+  // desktop view (world and camera) comes back as it was after the session.
+  let saved = null;
+  renderer.xr.addEventListener('sessionstart', () => {
+    saved = {
+      world: [world.position.clone(), world.quaternion.clone()],
+      camera: [camera.position.clone(), camera.quaternion.clone()],
+    };
+    const pose = worldPoseInFloor();
+    world.position.copy(pose.position);
+    world.quaternion.copy(pose.quaternion);
+    controls.enabled = false;
+    button.textContent = 'Exit VR';
+    page.log('vr', 'entered VR: trigger on a hand chooses it, A/X clears, B/Y aborts');
+  });
+  renderer.xr.addEventListener('sessionend', () => {
+    if (saved) {
+      world.position.copy(saved.world[0]);
+      world.quaternion.copy(saved.world[1]);
+      camera.position.copy(saved.camera[0]);
+      camera.quaternion.copy(saved.camera[1]);
+      saved = null;
+    }
+    controls.enabled = true;
+    controls.update();
+    button.textContent = 'Enter VR';
+    page.log('vr', 'left VR');
+  });
+
+  async function toggle() {
+    const session = renderer.xr.getSession();
+    if (session) { await session.end(); return; }
+    try {
+      const s = await navigator.xr.requestSession('immersive-vr', { optionalFeatures: ['local-floor'] });
+      await renderer.xr.setSession(s);
+    } catch (e) {
+      page.log('refused', `VR did not start: ${e.message ?? e}`);
+    }
+  }
+
+  (async () => {
+    debug.xrDevice = await emulatorIfAsked(page.log);
+    const supported = navigator.xr ? await navigator.xr.isSessionSupported('immersive-vr').catch(() => false) : false;
+    button.hidden = !supported;
+    button.onclick = toggle;
+    debug.supported = supported;
+  })();
+
+  return { update, debug };
+}

@@ -1,0 +1,161 @@
+"""The console's page in VR: headless Chromium with Meta's WebXR emulator (IWER, a Quest 3 with
+Touch controllers; the page loads it for ``xr=emulate``), against a real console server and the
+simulated cell. The Enter VR button is clicked as an operator would; the emulated controllers
+are posed and their buttons pressed through IWER, as a headset's runtime would report them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from _browser import end_episode, episode, green_ids, open_page, wait_for_choice
+from affordgrasp.console import ConsoleServer
+
+# xr-standard button indices of a Touch controller (xr.js's mapping).
+TRIGGER, A, B = 0, 4, 5
+BUTTON_ID = {TRIGGER: "trigger", A: "a-button", B: "b-button"}
+# Poses the right controller at 0.35 m from hand `id`'s pick box, along one of a few
+# directions (the k-th), its ray (-z) through the box's centre. In three.js's XR scene space,
+# which is the emulator's local-floor space (y up).
+AIM = """([id, k]) => {
+  const d = window.console_debug;
+  const hand = d.hands.children.find((c) => c.userData.id === id);
+  const V = d.world.position.constructor, Q = d.world.quaternion.constructor;
+  const target = hand.userData.pick.getWorldPosition(new V());
+  const back = [  // from the target back towards where the controller is held
+    new V(0, 1.3, 0).sub(target), new V(0, 1, 0), new V(0.5, 1, 0.5), new V(-0.5, 1, 0.5),
+    new V(0.5, 0.3, 1), new V(-0.5, 0.3, 1),
+  ][k].normalize();
+  const at = target.clone().addScaledVector(back, 0.35);
+  const q = new Q().setFromUnitVectors(new V(0, 0, -1), back.clone().negate());
+  const right = d.xr.xrDevice.controllers.right;
+  right.position.set(at.x, at.y, at.z);
+  right.quaternion.set(q.x, q.y, q.z, q.w);
+  return true;
+}"""
+N_AIMS = 6
+RIGHT = "window.console_debug.xr.xrDevice.controllers.right"
+# Holds the right controller's button down the moment the page shows an execution's phase: the
+# simulated arm's grasp lasts about 3 s of wall time, less than the page's lag behind the server
+# plus a Playwright round trip can be when SwiftShader renders the session on a busy machine.
+HOLD_WHEN_RUNNING = f"""(button) => {{
+  const el = document.getElementById('st-phase');
+  const seen = new MutationObserver(() => {{
+    if (!el.textContent.includes('(')) return;
+    seen.disconnect();
+    {RIGHT}.updateButtonValue(button, 1);
+  }});
+  seen.observe(el, {{ childList: true, subtree: true, characterData: true }});
+}}"""
+
+
+def _enter_vr(page: Any) -> None:
+    """Click Enter VR (shown once the emulator says immersive-vr is supported) and wait for the
+    session; the emulated headset looks down at the box, as an operator at the table does."""
+    page.wait_for_function("window.console_debug.xr.supported === true", timeout=10_000)
+    page.click("#xr")
+    page.wait_for_function("window.console_debug.renderer.xr.isPresenting", timeout=10_000)
+    page.evaluate(
+        "(() => { const q = window.console_debug.xr.xrDevice.quaternion;"
+        " const a = -0.6 / 2; q.set(Math.sin(a), 0, 0, Math.cos(a)); })()"
+    )
+
+
+def _aim_right_at(page: Any, ids: list[int]) -> int:
+    """Point the right controller at one of the hands ``ids`` so that its ray meets that hand
+    first (as the page sees it, a frame later); its id."""
+    for i in reversed(ids):
+        for k in range(N_AIMS):
+            page.evaluate(AIM, [i, k])
+            try:
+                page.wait_for_function(
+                    f"window.console_debug.xr.aimedAt().right === {i}", timeout=2_000
+                )
+            except Exception:  # playwright's TimeoutError: another hand is in the way
+                continue
+            return i
+    raise AssertionError(f"the right controller's ray met none of the hands {ids} first")
+
+
+def _press(page: Any, button: int) -> None:
+    """Press the right controller's button and let it go once the page's frame has seen it."""
+    page.evaluate(f"{RIGHT}.updateButtonValue('{BUTTON_ID[button]}', 1)")
+    page.wait_for_function(f"{RIGHT}.inputSource.gamepad.buttons[{button}].pressed")
+    page.wait_for_timeout(100)  # a few frames with it held: it acts once, on the way down
+    _release(page, button)
+
+
+def _release(page: Any, button: int) -> None:
+    page.evaluate(f"{RIGHT}.updateButtonValue('{BUTTON_ID[button]}', 0)")
+    page.wait_for_function(f"!{RIGHT}.inputSource.gamepad.buttons[{button}].pressed")
+
+
+@pytest.mark.sim
+def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
+    browser: Any, server: ConsoleServer, bar: str
+) -> None:
+    """With the emulator, Enter VR starts an immersive session in which the robot frame stands
+    upright with the box in front of the operator; the right controller's trigger, its ray on
+    a green hand, makes the robot execute that very grasp, and the log shows the outcome.
+    Leaving VR puts the desktop view back."""
+    page = open_page(browser, server, "&xr=emulate")
+    t, out = episode(server, bar)
+    wait_for_choice(page)
+    _enter_vr(page)
+    # The boxes (the cloud's centre) in local-floor space: ahead (-z), at table height.
+    box = page.evaluate(
+        "(() => { const d = window.console_debug, s = d.cloud.geometry.boundingSphere;"
+        " d.world.updateWorldMatrix(true, false);"
+        " return s.center.clone().applyMatrix4(d.world.matrixWorld).toArray(); })()"
+    )
+    assert box[2] < -0.4 and abs(box[0]) < 0.6 and 0.6 < box[1] < 1.3, box
+    chosen = _aim_right_at(page, green_ids(page))
+    _press(page, TRIGGER)
+    page.wait_for_function(
+        "document.getElementById('st-phase').textContent.includes('(')", timeout=60_000
+    )
+    outcome = page.locator("#log li.placed, #log li.failed, #log li.aborted")
+    outcome.first.wait_for(timeout=240_000)
+    text = outcome.first.inner_text()
+    assert "execution" in text
+    page.click("#xr")  # Exit VR: the side panel stays above the emulator's view
+    page.wait_for_function("!window.console_debug.renderer.xr.isPresenting", timeout=10_000)
+    assert page.evaluate("window.console_debug.world.quaternion.w") == 1
+    end_episode(page, t)
+    (result,) = out
+    assert not isinstance(result, BaseException), result
+    assert result.grasp_executions == 1
+    assert result.grasps[0].affordance["id"] == chosen
+    assert result.grasps[0].success == ("placed" in text)
+    assert page.errors == []
+    page.close()
+
+
+@pytest.mark.sim
+def test_in_emulated_vr_a_clears_the_hands_and_b_aborts_a_grasp(
+    browser: Any, server: ConsoleServer, bar: str
+) -> None:
+    """The right controller's A forgets the offered hands and the robot looks again (a fresh
+    offer); B, pressed as the chosen grasp starts to run, aborts it, and the log says so."""
+    page = open_page(browser, server, "&xr=emulate")
+    t, out = episode(server, bar)
+    wait_for_choice(page)
+    _enter_vr(page)
+    look = page.inner_text("#st-offer")
+    _press(page, A)
+    page.locator("#log li", has_text="clear").first.wait_for(timeout=30_000)
+    wait_for_choice(page)
+    assert page.inner_text("#st-offer") != look, "a fresh look's hands"
+    _aim_right_at(page, green_ids(page))
+    page.evaluate(HOLD_WHEN_RUNNING, BUTTON_ID[B])
+    _press(page, TRIGGER)
+    page.locator("#log li.aborted").first.wait_for(timeout=240_000)
+    _release(page, B)
+    end_episode(page, t)
+    (result,) = out
+    assert not isinstance(result, BaseException), result
+    assert [g.success for g in result.grasps] == [False]
+    assert [e["kind"] for e in result.events].count("clear") == 1
+    assert page.errors == []
+    page.close()
