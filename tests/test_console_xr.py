@@ -35,6 +35,22 @@ AIM = """([id, k]) => {
   return true;
 }"""
 N_AIMS = 6
+# Pixels of the canvas (the emulator draws the session into it) that are the hands' green, after
+# two more frames of the session.
+GREEN_DRAWN = """() => new Promise((done) => {
+  const d = window.console_debug, session = d.renderer.xr.getSession();
+  session.requestAnimationFrame(() => session.requestAnimationFrame(() => setTimeout(() => {
+    const c = d.renderer.domElement, t = document.createElement('canvas');
+    t.width = c.width; t.height = c.height;
+    const x = t.getContext('2d');
+    x.drawImage(c, 0, 0);
+    const px = x.getImageData(0, 0, t.width, t.height).data;
+    let n = 0;
+    for (let i = 0; i < px.length; i += 4)
+      if (px[i + 1] > 120 && px[i] < 100 && px[i + 2] < 130) n++;
+    done(n);
+  })));
+})"""
 RIGHT = "window.console_debug.xr.xrDevice.controllers.right"
 # Holds the right controller's button down the moment the page shows an execution's phase: the
 # simulated arm's grasp lasts about 3 s of wall time, less than the page's lag behind the server
@@ -54,6 +70,7 @@ def _enter_vr(page: Any) -> None:
     """Click Enter VR (shown once the emulator says immersive-vr is supported) and wait for the
     session; the emulated headset looks down at the box, as an operator at the table does."""
     page.wait_for_function("window.console_debug.xr.supported === true", timeout=10_000)
+    assert page.inner_text("#xr") == "Enter VR"
     page.click("#xr")
     page.wait_for_function("window.console_debug.renderer.xr.isPresenting", timeout=10_000)
     page.evaluate(
@@ -91,14 +108,27 @@ def _release(page: Any, button: int) -> None:
     page.wait_for_function(f"!{RIGHT}.inputSource.gamepad.buttons[{button}].pressed")
 
 
+def test_without_a_headset_or_the_emulator_no_enter_vr_is_offered(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """Headless Chromium has no immersive-vr: the page says so by hiding Enter VR, and works."""
+    page = open_page(browser, server)
+    page.wait_for_function("window.console_debug.xr.supported === false", timeout=10_000)
+    assert not page.is_visible("#xr")
+    assert page.evaluate("window.console_debug.xr.xrDevice") is None
+    page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
+    assert page.errors == []
+    page.close()
+
+
 @pytest.mark.sim
 def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     browser: Any, server: ConsoleServer, bar: str
 ) -> None:
     """With the emulator, Enter VR starts an immersive session in which the robot frame stands
-    upright with the box in front of the operator; the right controller's trigger, its ray on
-    a green hand, makes the robot execute that very grasp, and the log shows the outcome.
-    Leaving VR puts the desktop view back."""
+    upright with the box in front of the operator and the green hands drawn; the right
+    controller's trigger, its ray on a green hand, makes the robot execute that very grasp, and
+    the log shows the outcome. Leaving VR puts the desktop view back."""
     page = open_page(browser, server, "&xr=emulate")
     t, out = episode(server, bar)
     wait_for_choice(page)
@@ -110,6 +140,11 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
         " return s.center.clone().applyMatrix4(d.world.matrixWorld).toArray(); })()"
     )
     assert box[2] < -0.4 and abs(box[0]) < 0.6 and 0.6 < box[1] < 1.3, box
+    with_hands = page.evaluate(GREEN_DRAWN)
+    page.evaluate("window.console_debug.hands.visible = false")
+    without = page.evaluate(GREEN_DRAWN)
+    page.evaluate("window.console_debug.hands.visible = true")
+    assert with_hands > 300 and without < with_hands / 10, (with_hands, without)
     chosen = _aim_right_at(page, green_ids(page))
     _press(page, TRIGGER)
     page.wait_for_function(
@@ -144,13 +179,15 @@ def test_in_emulated_vr_a_clears_the_hands_and_b_aborts_a_grasp(
     _enter_vr(page)
     look = page.inner_text("#st-offer")
     _press(page, A)
-    page.locator("#log li", has_text="clear").first.wait_for(timeout=30_000)
+    page.locator("#log li", has_text="affordances cleared").first.wait_for(timeout=30_000)
     wait_for_choice(page)
     assert page.inner_text("#st-offer") != look, "a fresh look's hands"
     _aim_right_at(page, green_ids(page))
     page.evaluate(HOLD_WHEN_RUNNING, BUTTON_ID[B])
     _press(page, TRIGGER)
-    page.locator("#log li.aborted").first.wait_for(timeout=240_000)
+    outcome = page.locator("#log li.placed, #log li.failed, #log li.aborted")
+    outcome.first.wait_for(timeout=240_000)
+    assert "aborted" in outcome.first.inner_text()
     _release(page, B)
     end_episode(page, t)
     (result,) = out
