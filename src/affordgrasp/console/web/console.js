@@ -59,9 +59,9 @@ new ResizeObserver(resize).observe(view);
 resize();
 // In VR the headset drives the camera (renderer.xr); xr.update polls the controllers' buttons.
 const xr = installXR({ renderer, scene, camera, controls, world, hands, choose, clear, abort, log: logLine });
-renderer.setAnimationLoop((time, frame) => {
+renderer.setAnimationLoop(() => {
   if (!renderer.xr.isPresenting) controls.update();
-  xr.update(frame);
+  xr.update();
   renderer.render(scene, camera);
 });
 

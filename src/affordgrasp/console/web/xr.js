@@ -10,9 +10,9 @@ import * as THREE from 'three';
 // the robot's left, facing it (robot -y), its near half within arm's reach, the robot to the
 // right and the target box beyond it. Tuned to the simulated cell (box centre 0.66, 0, 0.91).
 const STANCE = { at: new THREE.Vector3(0.66, 0.85, 0), facing: new THREE.Vector3(0, -1, 0) };
-const BUTTON = { clear: [4], abort: [5] }; // xr-standard indices: A/X = 4, B/Y = 5 on Touch
+const BUTTON = { clear: 4, abort: 5 }; // xr-standard indices on Touch: A/X = 4, B/Y = 5
 const RAY_M = 3; // length of a controller's ray that hits nothing
-const RAY_COLOUR = 0xe5e7eb;
+const RAY_COLOUR = 0xe5e7eb; // on a hand, the ray takes the hand's colour
 
 /** The rotation (robot frame -> local-floor, y up) and offset that put the operator at STANCE:
  * their right is scene +x, up +y, forward -z. */
@@ -63,7 +63,7 @@ async function emulatorIfAsked(log) {
  * VR for the page. `page` gives what it shares: renderer, scene, camera, controls (the
  * OrbitControls, whose camera is put back after a session), world (the robot-frame group),
  * hands (the hands group; each hand's userData has its id and its pick box), and the operator's
- * commands choose(id), clear() and abort(), and log(cls, text). Returns `update(frame)`, to call
+ * commands choose(id), clear() and abort(), and log(cls, text). Returns `update()`, to call
  * in the animation loop before rendering (it polls the controllers' buttons), and `debug`, for
  * the page's tests.
  */
@@ -81,25 +81,29 @@ export function installXR(page) {
   const button = document.getElementById('xr');
   const raycaster = new THREE.Raycaster();
 
-  /** The id of the hand the controller's ray meets first, and how far, or null. */
+  /** The hand the controller's ray meets first (its pick box), and how far, or null. */
   function aimed(controller) {
     raycaster.setFromXRController(controller);
     const picks = hands.children.map((h) => h.userData.pick);
     const hit = raycaster.intersectObjects(picks, false)[0];
-    return hit ? { id: hit.object.parent.userData.id, distance: hit.distance } : null;
+    return hit ? { hand: hit.object.parent, distance: hit.distance } : null;
   }
 
   const controllers = [0, 1].map((i) => {
     const controller = renderer.xr.getController(i);
     // source: the XRInputSource while connected; pressed: its buttons at the last frame.
     controller.userData = { source: null, hovered: null, pressed: [] };
-    controller.add(rayOf());
+    controller.add(rayOf()); // children[0]
+    controller.add(new THREE.Mesh( // where the controller is: a small grey stick along the ray
+      new THREE.BoxGeometry(0.025, 0.025, 0.1).translate(0, 0, 0.05),
+      new THREE.MeshLambertMaterial({ color: 0x9ca3af }),
+    ));
     controller.addEventListener('connected', (e) => { controller.userData.source = e.data; });
     controller.addEventListener('disconnected', () => { controller.userData.source = null; });
     controller.addEventListener('select', () => {
       const hit = aimed(controller);
       if (hit === null) return;
-      page.choose(hit.id);
+      page.choose(hit.hand.userData.id);
       pulse(controller.userData.source);
     });
     scene.add(controller);
@@ -108,25 +112,27 @@ export function installXR(page) {
 
   /** A short buzz of the controller that chose, where it has a vibration motor. */
   function pulse(source) {
-    const actuator = source?.gamepad?.hapticActuators?.[0];
-    if (actuator?.pulse) actuator.pulse(0.6, 60).catch(() => {});
+    try {
+      source?.gamepad?.hapticActuators?.[0]?.pulse?.(0.6, 60)?.catch?.(() => {});
+    } catch { /* no buzz, no harm */ }
   }
 
   /** Each frame while presenting: the rays cut at the hand they meet, and the buttons' presses
    * (a button acts once as it goes down, not for as long as it is held). */
-  function update(frame) {
+  function update() {
     if (!renderer.xr.isPresenting) return;
     for (const c of controllers) {
       const hit = c.userData.source === null ? null : aimed(c);
-      c.userData.hovered = hit?.id ?? null;
-      c.children[0].scale.z = hit ? hit.distance : RAY_M;
+      const ray = c.children[0];
+      c.userData.hovered = hit ? hit.hand.userData.id : null;
+      ray.scale.z = hit ? hit.distance : RAY_M;
+      ray.material.color.set(hit ? hit.hand.children[0].material.color : RAY_COLOUR);
       const gamepad = c.userData.source?.gamepad;
       if (!gamepad) continue;
       const now = gamepad.buttons.map((b) => b.pressed);
-      const before = c.userData.pressed;
-      const went = (i) => now[i] && !before[i];
-      if (BUTTON.clear.some(went)) page.clear();
-      if (BUTTON.abort.some(went)) page.abort();
+      const went = (i) => now[i] && !c.userData.pressed[i];
+      if (went(BUTTON.clear)) page.clear();
+      if (went(BUTTON.abort)) page.abort();
       c.userData.pressed = now;
     }
   }
