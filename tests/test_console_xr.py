@@ -132,6 +132,7 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     page = open_page(browser, server, "&xr=emulate")
     t, out = episode(server, bar)
     wait_for_choice(page)
+    desktop_eye = page.evaluate("window.console_debug.camera.position.toArray()")
     _enter_vr(page)
     # The boxes (the cloud's centre) in local-floor space: ahead (-z), at table height.
     box = page.evaluate(
@@ -157,6 +158,8 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     page.click("#xr")  # Exit VR: the side panel stays above the emulator's view
     page.wait_for_function("!window.console_debug.renderer.xr.isPresenting", timeout=10_000)
     assert page.evaluate("window.console_debug.world.quaternion.w") == 1
+    eye = page.evaluate("window.console_debug.camera.position.toArray()")
+    assert max(abs(a - b) for a, b in zip(eye, desktop_eye, strict=True)) < 1e-6, eye
     end_episode(page, t)
     (result,) = out
     assert not isinstance(result, BaseException), result
