@@ -10,6 +10,7 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
 import playwright.sync_api as playwright_api
 import pytest
 
@@ -117,16 +118,18 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
 # --- with the simulated cell ----------------------------------------------------------------
 
 
-def _episode(s: ConsoleServer, bar: str) -> tuple[threading.Thread, list[Any]]:
-    """One semi-autonomous episode with the bar, the console its operator, on a thread; the
-    clouds cropped to the cell's boxes as ``affordgrasp console --sim`` does."""
+def _episode(
+    s: ConsoleServer, bar: str, mode: str = "semi-autonomous"
+) -> tuple[threading.Thread, list[Any]]:
+    """One episode with the bar, the console its operator, on a thread; the clouds cropped to
+    the cell's boxes as ``affordgrasp console --sim`` does."""
     from affordgrasp.console import CropRegion
 
     def factory(cell: Any, seed: int) -> ConsoleOperator:
         s.crop_to(CropRegion((cell.source_box, cell.target_box)))
         return s.operator
 
-    return episode_on_thread(factory, bar)
+    return episode_on_thread(factory, bar, mode=mode)
 
 
 def _end(page: Any, episode: threading.Thread, timeout_s: float = 240) -> None:
@@ -227,5 +230,71 @@ def test_the_abort_button_stops_a_running_grasp(
     (result,) = out
     assert not isinstance(result, BaseException), result
     assert [g.success for g in result.grasps] == [False]
+    assert page.errors == []
+    page.close()
+
+
+def _along_the_bar(offer: dict[str, Any]) -> list[list[float]]:
+    """(u, v) pixels of a 12 cm line along the bar on the offer's image: across the closing
+    direction of the highest grasp the extractor found on it (the test's operator knows where
+    the bar is)."""
+    from scipy.spatial.transform import Rotation
+
+    from affordgrasp.geometry import SE3
+
+    a = max(offer["affordances"], key=lambda a: a["position"][2])
+    w, x, y, z = a["quaternion"]
+    along = Rotation.from_quat([x, y, z, w]).as_matrix()[:, 1]
+    image = offer["image"]
+    T_camera_robot = SE3(np.array(image["T_robot_camera"])).inverse()
+    uv = []
+    for s in (-1, 1):
+        px, py, pz = T_camera_robot.apply((np.array(a["position"]) + s * 0.06 * along)[None])[0]
+        uv.append([image["fx"] * px / pz + image["cx"], image["fy"] * py / pz + image["cy"]])
+    return uv
+
+
+@pytest.mark.sim
+def test_a_line_drawn_on_the_camera_image_in_manual_mode_executes_a_grasp(
+    browser: Any, server: ConsoleServer, bar: str
+) -> None:
+    """In the manual mode the page shows the look's camera image; a line dragged along the
+    bar on it is sent, the robot grasps across it, and the log shows the outcome. A slip (a
+    drag too short to be a line) sends nothing."""
+    page = _open(browser, server)
+    t, out = _episode(server, bar, mode="manual")
+    page.wait_for_function(
+        "document.getElementById('st-offer').textContent.includes('waiting')"
+        " && window.console_debug.camera2d.loaded()",
+        timeout=240_000,
+        polling=500,
+    )
+    assert page.is_visible("#camera") and "drag a line" in page.inner_text("#camera .hint")
+    offer = page.evaluate("window.console_debug.offer()")
+    assert offer["mode"] == "manual" and offer["image"]["url"]
+    ends = [
+        page.evaluate(f"window.console_debug.camera2d.toClient({u}, {v})")
+        for u, v in _along_the_bar(offer)
+    ]
+    page.mouse.move(ends[0]["x"], ends[0]["y"])  # a slip first
+    page.mouse.down()
+    page.mouse.move(ends[0]["x"] + 2, ends[0]["y"] + 1)
+    page.mouse.up()
+    page.locator("#log li.refused", has_text="drag further").wait_for(timeout=5_000)
+    assert "waiting" in page.inner_text("#st-offer")
+    page.mouse.move(ends[0]["x"], ends[0]["y"])
+    page.mouse.down()
+    page.mouse.move(ends[1]["x"], ends[1]["y"], steps=8)
+    page.mouse.up()
+    page.locator("#log li", has_text="line").first.wait_for(timeout=60_000)
+    outcome = page.locator("#log li.placed, #log li.failed, #log li.aborted")
+    outcome.first.wait_for(timeout=240_000)
+    text = outcome.first.inner_text()
+    _end(page, t)
+    (result,) = out
+    assert not isinstance(result, BaseException), result
+    assert result.grasp_executions == 1
+    assert result.grasps[0].by == "line" and result.grasps[0].mode == "manual"
+    assert result.grasps[0].success == ("placed" in text)
     assert page.errors == []
     page.close()

@@ -3,6 +3,7 @@
 // (their JSON schema is /schema.json); poses are in the robot frame (z up), metres, wxyz.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { cameraPanel } from './manual.js';
 
 const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
 const BACKGROUND = 0x16181d;
@@ -186,6 +187,7 @@ function receive(m) {
     case 'hello': break;
     case 'offer':
       offer = m;
+      camera2d.showOffer(m);
       chosen = m.chosen;
       showHands(m.affordances);
       $('st-offer').textContent = `look ${m.look}: ${m.affordances.length} hands` +
@@ -194,6 +196,7 @@ function receive(m) {
     case 'state':
       $('st-mode').textContent = m.mode;
       $('mode').value = m.mode;
+      camera2d.setMode(m.mode);
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
       if (m.phase === 'executing' && offer) showHands(offer.affordances, chosen);
       if (m.phase === 'finished') showHands([]);
@@ -235,6 +238,8 @@ setInterval(() => {
   $('st-age').textContent = lastMessage === null ? '-' : `${((performance.now() - lastMessage) / 1000).toFixed(1)} s`;
 }, 250);
 
+const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLine });
+
 $('clear').onclick = () => { showHands([]); send({ type: 'clear' }); };
 $('stop').onclick = () => send({ type: 'stop' });
 $('abort').onclick = () => send({ type: 'abort' });
@@ -255,6 +260,8 @@ window.console_debug = {
     return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
   },
   render: () => renderer.render(scene, camera),
+  offer: () => offer,
+  camera2d: camera2d.debug,
   link: () => ws,
 };
 
