@@ -100,6 +100,28 @@ class Client:
         self.ws.close()
 
 
+def test_a_client_too_far_behind_gets_what_is_current_instead_of_what_waits() -> None:
+    """More messages for a client than its queue holds: what waits is dropped, and the client
+    is sent the snapshot a reconnecting page gets (hello, state, log), then goes on."""
+    s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN, queue_size=16)
+    s.start()
+    try:
+        c = Client(s)
+        c.until(lambda m: isinstance(m, LogMessage))  # the first snapshot's last message
+        burst = [f'{{"type": "refused", "reason": "burst {i}"}}' for i in range(40)]
+        assert s._loop is not None
+        s._loop.call_soon_threadsafe(s._deliver, burst, None)  # at once, as a stalled link sees
+        c.until(lambda m: m.type == "hello", timeout_s=5)
+        c.until(lambda m: isinstance(m, LogMessage), timeout_s=5)
+        got = [m.reason for m in c.seen if isinstance(m, RefusedMessage)]
+        assert len(got) < 16 and "burst 39" not in got, got
+        c.send({"type": "abort"})  # the link still works
+        assert "nothing to abort" in c.refusal().reason
+        c.close()
+    finally:
+        s.stop()
+
+
 # --- security -----------------------------------------------------------------------------
 
 

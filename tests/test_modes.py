@@ -137,9 +137,9 @@ def test_semi_autonomous_executes_exactly_the_chosen_id(one_bar: Cell1) -> None:
     assert action.arm == picked[0].labels.arm
     outcome = loop.act(action)
     assert not isinstance(outcome, dict) and outcome.outcome == "placed"
-    assert [e.kind for e in loop.events if e.kind in ("choose", "execution")] == [
-        "choose",
-        "execution",
+    assert [(e.kind, e.outcome) for e in loop.events if e.kind in ("choose", "execution")] == [
+        ("choose", None),
+        ("execution", "placed"),  # the operator's log reads the outcome, not the wording
     ]
     assert f"affordance {picked[0].id}" in next(e.detail for e in loop.events if e.kind == "choose")
     assert one_bar.cell.object_states()[0].in_target

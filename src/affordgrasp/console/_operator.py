@@ -120,13 +120,6 @@ def offer_message(offer: Offer, *, awaiting: bool) -> OfferMessage:
     )
 
 
-def _outcome(event: LoopEvent) -> str | None:
-    """An execution's or pull's outcome, the first word of the loop's account of it."""
-    if event.kind not in ("execution", "pull") or not event.detail:
-        return None
-    return event.detail.split(":")[0].split()[0]
-
-
 class ConsoleOperator:
     """The connected pages, together, as one operator of the robot loop.
 
@@ -357,7 +350,7 @@ class ConsoleOperator:
             mode=event.mode,
             detail=event.detail,
             wall=event.wall,
-            outcome=_outcome(event),
+            outcome=event.outcome,
         )
         self._log.append(entry)
         self._sink(LogMessage(entries=[entry]), None)

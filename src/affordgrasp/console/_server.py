@@ -58,7 +58,7 @@ from affordgrasp.console._operator import ConsoleOperator
 from affordgrasp.console._stream import CloudStream, CropRegion
 from affordgrasp.errors import InputError
 
-QUEUE_SIZE = 1000  # messages waiting for one client before it is dropped (it may reconnect)
+QUEUE_SIZE = 1000  # messages waiting for one client before it starts again from a snapshot
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 # The npm modules the page loads (web/package.json), beside src/ in the source tree.
 WEB_MODULES = Path(__file__).resolve().parents[3] / "web" / "node_modules"
@@ -135,6 +135,8 @@ class ConsoleServer:
             (default: the source tree's ``web/node_modules``, which ``make install`` fills).
         allow_origins: Other origins a websocket may come from, as ``https://host[:port]``:
             a reverse proxy's that terminates TLS and serves the page under its own name.
+        queue_size: Messages waiting for one client (a slow link) beyond which what waits is
+            dropped and the client is sent what is current instead, as on reconnecting.
 
     Attributes:
         token: The token.
@@ -152,6 +154,7 @@ class ConsoleServer:
         crop: CropRegion | None = None,
         web_modules: Path | None = None,
         allow_origins: Sequence[str] = (),
+        queue_size: int = QUEUE_SIZE,
     ) -> None:
         if not 0 <= port < 65536:
             raise InputError(f"a TCP port is 0-65535, got {port}")
@@ -163,6 +166,11 @@ class ConsoleServer:
                     f"got {o!r} (e.g. https://robot.example.org, the reverse proxy's address)"
                 )
         self.allow_origins = tuple(allow_origins)
+        if queue_size < 16:
+            raise InputError(
+                f"queue_size must be at least 16 (a snapshot's messages), got {queue_size}"
+            )
+        self.queue_size = int(queue_size)
         if token is not None and not token.strip():
             raise InputError("the token must not be empty; leave it out to have one generated")
         self.operator = operator
@@ -339,7 +347,7 @@ class ConsoleServer:
     async def _ws(self, websocket: WebSocket) -> None:
         await websocket.accept()
         name = f"client {next(self._names)}"
-        queue: asyncio.Queue[str | bytes] = asyncio.Queue(QUEUE_SIZE)
+        queue: asyncio.Queue[str | bytes] = asyncio.Queue(self.queue_size)
         self._welcome(queue)
         self._clients[name] = queue
         self.operator.set_clients(len(self._clients))

@@ -387,8 +387,9 @@ class RobotLoop:
         t = self.robot.time() - self._t0
         self.operator.notify(LoopEvent(t, "phase", self.mode, str(phase), time.time()))
 
-    def log(self, kind: str, detail: str = "") -> LoopEvent:
-        e = LoopEvent(self.robot.time() - self._t0, kind, self.mode, detail, time.time())
+    def log(self, kind: str, detail: str = "", outcome: str | None = None) -> LoopEvent:
+        t = self.robot.time() - self._t0
+        e = LoopEvent(t, kind, self.mode, detail, time.time(), outcome)
         self.events.append(e)
         self.operator.notify(e)
         return e
@@ -668,7 +669,9 @@ class RobotLoop:
             self.pulls.append(record)
             if report.aborted:
                 self.log("abort", f"pull aborted in {report.phase_reached}")
-            self.log("pull", f"{report.outcome_hint} with the {action.plan.arm} arm")
+            self.log(
+                "pull", f"{report.outcome_hint} with the {action.plan.arm} arm", report.outcome_hint
+            )
             self._offered_below = self._next_id  # what was offered is stale after a pull
             return record
         out = self._execute(action)
@@ -682,7 +685,7 @@ class RobotLoop:
         said = (f": {out.reason}" if out.reason else "") + (
             f" ({out.detail})" if out.detail else ""
         )
-        self.log("execution", f"{out.outcome}{said}")
+        self.log("execution", f"{out.outcome}{said}", out.outcome)
         self._offered_below = self._next_id  # what was offered is stale after an execution
         return out
 

@@ -133,6 +133,8 @@ class LoopEvent:
         mode: The mode at the time.
         detail: What it was, in words.
         wall: Wall-clock time of the event (``time.time()``), s.
+        outcome: An execution's or pull's outcome in the robot's own account ("placed",
+            "pulled", "failed" or "aborted"); None for the other kinds.
     """
 
     t: float
@@ -140,15 +142,19 @@ class LoopEvent:
     mode: Mode
     detail: str
     wall: float
+    outcome: str | None = None
 
     def to_dict(self) -> dict[str, object]:
-        return {
+        out: dict[str, object] = {
             "t": round(self.t, 3),
             "kind": self.kind,
             "mode": self.mode,
             "detail": self.detail,
             "wall": round(self.wall, 3),
         }
+        if self.outcome is not None:
+            out["outcome"] = self.outcome
+        return out
 
 
 Refusal = Literal["unknown", "stale", "red", "line", "mode"]
