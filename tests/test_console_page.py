@@ -16,6 +16,7 @@ import pytest
 
 from _episode_thread import episode_on_thread
 from affordgrasp.console import ConsoleOperator, ConsoleServer
+from affordgrasp.loop import LoopEvent
 
 TOKEN = "page-test-token"
 CHROMIUM = "/usr/bin/chromium"
@@ -106,11 +107,21 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
     page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
     assert page.inner_text("#st-mode") == "semi-autonomous"
     assert page.evaluate(COUNT_DRAWN) > 0
+    # What the loop logged shows once, with the episode's figures, before and after a drop.
+    for kind, detail, outcome in [("look", "look 0", None), ("execution", "placed", "placed")]:
+        server.operator.notify(
+            LoopEvent(1.0, kind, "semi-autonomous", detail, time.time(), outcome)
+        )
+    page.wait_for_function("document.querySelectorAll('#log li').length === 2")
+    assert page.inner_text("#figures").startswith("1 grasp: 1 placed, 0 failed")
     page.evaluate("window.console_debug.link().close()")
     page.wait_for_function("document.getElementById('st-link').textContent === 'reconnecting'")
     page.wait_for_function(
         "document.getElementById('st-link').textContent === 'connected'", timeout=10_000
     )
+    page.wait_for_timeout(300)  # the snapshot's log has come
+    assert page.locator("#log li").count() == 2, "the log so far replaces what was listed"
+    assert page.inner_text("#figures").startswith("1 grasp: 1 placed, 0 failed")
     assert page.errors == []
     page.close()
 
@@ -196,6 +207,8 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     outcome.first.wait_for(timeout=240_000)
     text = outcome.first.inner_text()
     assert "execution" in text
+    figures = page.evaluate("window.console_debug.figures()")
+    assert figures["grasps"] == 1 and figures["placed"] == ("placed" in text)
     _end(page, t)
     (result,) = out
     assert not isinstance(result, BaseException), result

@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 from affordgrasp.errors import InputError
 
-PROTOCOL = 1  # bumped whenever a message changes shape
+PROTOCOL = 2  # bumped whenever a message changes shape
 
 ModeName = Literal["manual", "semi-autonomous", "autonomous"]
 Vec3 = tuple[float, float, float]
@@ -187,10 +187,12 @@ class LogEntry(_Message):
 
 
 class LogMessage(_Message):
-    """New log entries, oldest first (on connecting: the log so far)."""
+    """New log entries, oldest first. ``replay`` is true for the log so far, sent on
+    (re)connecting: it replaces what the page listed, and says nothing new happened."""
 
     type: Literal["log"] = "log"
     entries: list[LogEntry]
+    replay: bool = False
 
 
 class RefusedMessage(_Message):

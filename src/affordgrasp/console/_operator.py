@@ -172,7 +172,7 @@ class ConsoleOperator:
             out: list[ServerMessage] = [HelloMessage(), self._state()]
             if self._offer_message is not None:
                 out.append(self._offer_message)
-            out.append(LogMessage(entries=list(self._log)))
+            out.append(LogMessage(entries=list(self._log), replay=True))
             return out
 
     def close(self) -> None:

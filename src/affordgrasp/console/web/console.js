@@ -202,15 +202,37 @@ function receive(m) {
       if (m.phase === 'finished') showHands([]);
       break;
     case 'log':
+      if (m.replay) { // the log so far, on (re)connecting: it replaces what is listed
+        $('log').replaceChildren();
+        figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
+      }
       for (const e of m.entries) {
         logLine(e.outcome ?? e.kind, `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`, e.t);
-        if (e.kind === 'execution' || e.kind === 'pull') showHands([]);
+        count(e);
+        if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands([]);
       }
+      showFigures();
       break;
     case 'refused': logLine('refused', `refused${m.of ? ` ${m.of}` : ''}: ${m.reason}`); break;
     case 'cloud': pendingCloud = m; break;
     default: logLine('refused', `unknown message ${m.type}`);
   }
+}
+
+// The episode's figures so far, from the log: grasp executions by outcome, and pulls.
+let figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
+
+function count(e) {
+  if (e.kind === 'pull') figures.pulls++;
+  if (e.kind !== 'execution') return;
+  figures.grasps++;
+  if (e.outcome in figures) figures[e.outcome]++;
+}
+
+function showFigures() {
+  const f = figures;
+  $('figures').textContent = `${f.grasps} grasp${f.grasps === 1 ? '' : 's'}: ${f.placed} placed, ` +
+    `${f.failed} failed, ${f.aborted} aborted; ${f.pulls} pull${f.pulls === 1 ? '' : 's'}`;
 }
 
 function logLine(cls, text, t = null) {
@@ -261,6 +283,7 @@ window.console_debug = {
   },
   render: () => renderer.render(scene, camera),
   offer: () => offer,
+  figures: () => ({ ...figures }),
   camera2d: camera2d.debug,
   link: () => ws,
 };
