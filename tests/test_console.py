@@ -424,6 +424,39 @@ def test_the_console_command_prints_a_url_whose_token_opens_it() -> None:
         p.wait(timeout=10)
 
 
+def test_the_console_command_says_when_the_pages_modules_are_not_installed(
+    tmp_path: Any,
+) -> None:
+    """Started on a node_modules folder without the page's packages, the command says which
+    the page cannot load and how to install them (the page would otherwise stay blank); a
+    folder that is not there is refused before anything listens."""
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "affordgrasp.cli", "console", "--port", "0"]
+    p = subprocess.Popen(
+        [*command, "--web-modules", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert p.stdout is not None and p.stderr is not None
+        assert p.stdout.readline().startswith("console: open http://127.0.0.1:")
+        warning = p.stderr.readline()
+        assert "cannot load three" in warning and "npm ci" in warning, warning
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
+    gone = subprocess.run(
+        [*command, "--web-modules", str(tmp_path / "nowhere")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert gone.returncode != 0 and "no such folder" in gone.stderr, gone.stderr
+
+
 def _pixel(image: Any, point_robot: np.ndarray) -> list[float]:
     """Where a robot-frame point (m) lands on the look's camera image, (u, v) pixels."""
     T_robot_camera = SE3(np.array(image.T_robot_camera))

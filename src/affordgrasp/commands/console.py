@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
+from pathlib import Path
 from typing import Any
 
 from affordgrasp.commands._args import seed
@@ -80,6 +81,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="another origin the page may be served from, e.g. https://robot.example.org "
         "(a reverse proxy that terminates TLS); repeatable",
     )
+    p.add_argument(
+        "--web-modules",
+        metavar="DIR",
+        default=None,
+        help="the node_modules folder of the page's npm packages (default: web/node_modules "
+        "of the source tree, which make install fills; for an installed wheel, run npm ci on "
+        "its web/package-lock.json and name the folder here)",
+    )
     p.add_argument("--out", metavar="RESULT.json", default=None, help="write the episode result")
     p.set_defaults(func=run)
 
@@ -101,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         token=args.token,
         voxel=args.voxel,
         allow_origins=args.origin,
+        web_modules=None if args.web_modules is None else Path(args.web_modules),
     )
     if args.host not in LOOPBACK:
         print(
@@ -109,6 +119,13 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     server.start()
+    missing = sorted({spec for _, spec in server.modules.missing})
+    if missing:
+        print(
+            f"console: the page cannot load {', '.join(missing)} from {server.web_modules}: "
+            "run make install (npm ci --prefix web) or name the folder with --web-modules",
+            file=sys.stderr,
+        )
     print(f"console: open {server.url}", flush=True)
     try:
         if args.sim:

@@ -177,6 +177,11 @@ class ConsoleServer:
         self.host, self.port = host, port
         self.token = token if token is not None else secrets.token_urlsafe(24)
         self.stream = CloudStream(voxel=voxel, crop=crop)
+        if web_modules is not None and not Path(web_modules).is_dir():
+            raise InputError(
+                f"no such folder for the page's npm packages: {web_modules} "
+                "(npm ci on web/package-lock.json makes it)"
+            )
         self.web_modules = Path(web_modules) if web_modules is not None else WEB_MODULES
         self._clients: dict[str, asyncio.Queue[str | bytes]] = {}
         self._names = itertools.count(1)
@@ -216,6 +221,14 @@ class ConsoleServer:
         either name) and ``allow_origins`` (a reverse proxy's, which serves the page)."""
         names = LOOPBACK[:2] if self.host in LOOPBACK else (self.host,)
         return {f"http://{n}:{self.port}" for n in names} | set(self.allow_origins)
+
+    @property
+    def modules(self) -> ModuleMap:
+        """The page's module graph (found on first use): ``missing`` lists what the page
+        imports but is not installed."""
+        if self._modules is None:
+            self._modules = ModuleMap.build(self.web_modules)
+        return self._modules
 
     def crop_to(self, crop: CropRegion | None) -> None:
         """Crop the clouds sent from now on to ``crop`` (None: the whole view); the next look's
@@ -302,9 +315,7 @@ class ConsoleServer:
     async def _index(self, request: Request) -> Response:
         """The page, with the token (percent-encoded: safe in HTML, JSON and URLs alike) in its
         import map and for its websocket."""
-        if self._modules is None:
-            self._modules = ModuleMap.build(self.web_modules)
-        imports = self._modules.import_map(self.token)
+        imports = self.modules.import_map(self.token)
         html = page_file("index.html").replace("{{importmap}}", imports)
         html = html.replace("{{token}}", quote(self.token, safe=""))
         return Response(html, media_type="text/html", headers={"Cache-Control": "no-store"})
@@ -322,7 +333,7 @@ class ConsoleServer:
         if package in SERVED and not (self.web_modules / package).is_dir():
             return PlainTextResponse(
                 f"{package} is not installed in {self.web_modules}: run make install "
-                "(npm ci --prefix web)",
+                "(npm ci --prefix web), or name the folder with --web-modules",
                 503,
             )
         path = vendor_path(self.web_modules, rel)
