@@ -283,6 +283,7 @@ def test_a_line_drawn_on_the_camera_image_in_manual_mode_executes_a_grasp(
         polling=500,
     )
     assert page.is_visible("#camera") and "drag a line" in page.inner_text("#camera .hint")
+    assert not page.evaluate("window.console_debug.hands.visible"), "no hands to choose"
     offer = page.evaluate("window.console_debug.offer()")
     assert offer["mode"] == "manual" and offer["image"]["url"]
     ends = [

@@ -127,6 +127,7 @@ const raycaster = new THREE.Raycaster();
 function pickAt(x, y) {
   const r = renderer.domElement.getBoundingClientRect();
   const ndc = new THREE.Vector2(((x - r.left) / r.width) * 2 - 1, -((y - r.top) / r.height) * 2 + 1);
+  if (!hands.visible) return null;
   raycaster.setFromCamera(ndc, camera);
   const picks = hands.children.map((h) => h.userData.pick);
   const hit = raycaster.intersectObjects(picks, false)[0];
@@ -197,6 +198,7 @@ function receive(m) {
       $('st-mode').textContent = m.mode;
       $('mode').value = m.mode;
       camera2d.setMode(m.mode);
+      hands.visible = m.mode !== 'manual'; // the manual mode's grasp is the operator's line
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
       if (m.phase === 'executing' && offer) showHands(offer.affordances, chosen);
       if (m.phase === 'finished') showHands([]);
