@@ -100,6 +100,20 @@ class Client:
         self.ws.close()
 
 
+def test_a_quiet_link_still_gets_the_state_with_the_servers_clock(server: ConsoleServer) -> None:
+    """With nothing happening, a page is still sent the state every couple of seconds (the
+    heartbeat), each with the server's clock later than the last: the page tells a quiet link
+    from a dead one and the age of what it shows."""
+    c = Client(server)
+    c.until(lambda m: isinstance(m, LogMessage))  # the snapshot's last message
+    t0 = time.monotonic()
+    first = c.until(lambda m: isinstance(m, StateMessage), timeout_s=5)
+    second = c.until(lambda m: isinstance(m, StateMessage), timeout_s=5)
+    assert time.monotonic() - t0 >= 1.0, "a heartbeat, not a burst"
+    assert second.link.wall - first.link.wall >= 1.0
+    c.close()
+
+
 def test_a_client_too_far_behind_gets_what_is_current_instead_of_what_waits() -> None:
     """More messages for a client than its queue holds: what waits is dropped, and the client
     is sent the snapshot a reconnecting page gets (hello, state, log), then goes on."""

@@ -5,6 +5,7 @@ the simulated cell behind it. What the canvas shows is checked by its pixels."""
 from __future__ import annotations
 
 import os
+import re
 import threading
 import time
 from collections.abc import Iterator
@@ -207,6 +208,8 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     outcome.first.wait_for(timeout=240_000)
     text = outcome.first.inner_text()
     assert "execution" in text
+    age = page.inner_text("#st-age")  # the look shown, in the server's time
+    assert re.fullmatch(r"look \d+, \d+\.\d s old", age), age
     figures = page.evaluate("window.console_debug.figures()")
     assert figures["grasps"] == 1 and figures["placed"] == ("placed" in text)
     _end(page, t)

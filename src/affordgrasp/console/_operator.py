@@ -175,6 +175,11 @@ class ConsoleOperator:
             out.append(LogMessage(entries=list(self._log), replay=True))
             return out
 
+    def state(self) -> StateMessage:
+        """The state now: mode, phase, link (the server's heartbeat sends it)."""
+        with self._cv:
+            return self._state()
+
     def close(self) -> None:
         """The console shuts down: a waiting decision becomes Stop, an execution aborts."""
         with self._cv:

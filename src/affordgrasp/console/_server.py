@@ -58,6 +58,7 @@ from affordgrasp.console._operator import ConsoleOperator
 from affordgrasp.console._stream import CloudStream, CropRegion
 from affordgrasp.errors import InputError
 
+HEARTBEAT_S = 2.0  # a state message this often, so a page tells a quiet link from a dead one
 QUEUE_SIZE = 1000  # messages waiting for one client before it starts again from a snapshot
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 # The npm modules the page loads (web/package.json), beside src/ in the source tree.
@@ -271,8 +272,19 @@ class ConsoleServer:
     @contextlib.asynccontextmanager
     async def _lifespan(self, app: Starlette) -> AsyncIterator[None]:
         self._loop = asyncio.get_running_loop()
+        beat = asyncio.create_task(self._heartbeat())
         yield
+        beat.cancel()
         self._loop = None
+
+    async def _heartbeat(self) -> None:
+        """The state (with the server's clock) to every page every ``HEARTBEAT_S``: while the
+        robot waits for a decision nothing else is sent, and the page must still see that its
+        link is alive and how old what it shows is."""
+        while True:
+            await asyncio.sleep(HEARTBEAT_S)
+            if self._clients:
+                self._deliver([dump(self.operator.state())], None)
 
     # --- messages out -----------------------------------------------------------------------
 

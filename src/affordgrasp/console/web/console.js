@@ -152,6 +152,10 @@ renderer.domElement.addEventListener('pointerup', (e) => {
 
 let ws = null;
 let lastMessage = null; // performance.now() of the last message received
+// The server's clock (time.time(), s) as of a local instant: the ages shown are in its time,
+// whatever this machine's clock says.
+let serverWall = null; // [wall, performance.now()]
+const QUIET_S = 5; // the server's heartbeat comes every 2 s: a link this quiet is in trouble
 let pendingCloud = null; // the `cloud` announcement whose binary message comes next
 let offer = null;
 let chosen = null;
@@ -161,7 +165,7 @@ function connect() {
   const scheme = location.protocol === 'https:' ? 'wss' : 'ws';
   ws = new WebSocket(`${scheme}://${location.host}/ws?token=${TOKEN}`);
   ws.binaryType = 'arraybuffer';
-  ws.onopen = () => { retry = 500; setLink('connected'); };
+  ws.onopen = () => { retry = 500; linkOpen = true; lastMessage = performance.now(); };
   ws.onmessage = (e) => {
     lastMessage = performance.now();
     if (e.data instanceof ArrayBuffer) {
@@ -172,7 +176,8 @@ function connect() {
     receive(JSON.parse(e.data));
   };
   ws.onclose = () => {
-    setLink('reconnecting');
+    linkOpen = false;
+    setLink('reconnecting', false);
     setTimeout(connect, retry);
     retry = Math.min(retry * 2, 5000);
   };
@@ -195,6 +200,7 @@ function receive(m) {
         (m.awaiting ? ', waiting for your choice' : '');
       break;
     case 'state':
+      serverWall = [m.link.wall, performance.now()];
       $('st-mode').textContent = m.mode;
       $('mode').value = m.mode;
       camera2d.setMode(m.mode);
@@ -252,14 +258,29 @@ function logLine(cls, text, t = null) {
   log.scrollTop = log.scrollHeight;
 }
 
-function setLink(state) {
+let linkOpen = false;
+
+function setLink(text, good) {
   const el = $('st-link');
-  el.textContent = state;
-  el.className = state === 'connected' ? 'good' : 'bad';
+  el.textContent = text;
+  el.className = good ? 'good' : 'bad';
 }
 
+/** The server's clock now, s, or null before it said. */
+function serverNow() {
+  return serverWall === null ? null : serverWall[0] + (performance.now() - serverWall[1]) / 1000;
+}
+
+// The link's state, and the age of the look shown (its cloud and hands), in the server's time.
 setInterval(() => {
-  $('st-age').textContent = lastMessage === null ? '-' : `${((performance.now() - lastMessage) / 1000).toFixed(1)} s`;
+  if (linkOpen) {
+    const quiet = lastMessage === null ? 0 : (performance.now() - lastMessage) / 1000;
+    if (quiet > QUIET_S) setLink(`quiet ${quiet.toFixed(0)} s`, false);
+    else setLink('connected', true);
+  }
+  const now = serverNow();
+  $('st-age').textContent = offer === null || now === null
+    ? '-' : `look ${offer.look}, ${Math.max(0, now - offer.wall).toFixed(1)} s old`;
 }, 250);
 
 const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLine });
