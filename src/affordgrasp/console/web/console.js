@@ -7,7 +7,7 @@ import { cameraPanel } from './manual.js';
 
 const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
 const BACKGROUND = 0x16181d;
-const COLOURS = { green: 0x22c55e, red: 0xef4444, unlabelled: 0xfacc15 };
+const COLOURS = { green: 0x22c55e, red: 0xef4444, unlabelled: 0xfacc15, pull: 0xf97316 };
 const FINGER = { thick: 0.012, deep: 0.02, long: 0.05 }; // m: a simple parallel hand
 const CLICK_SLOP_PX = 5; // a pointer that moved more than this dragged the view, did not click
 
@@ -110,16 +110,44 @@ function handOf(a) {
   hand.position.set(...a.position);
   const [w, x, y, z] = a.quaternion;
   hand.quaternion.set(x, y, z, w);
-  hand.userData = { id: a.id, affordance: a, pick };
+  hand.userData = { id: a.id, kind: 'hand', affordance: a, pick };
+  hand.visible = mode !== 'manual'; // the manual mode's grasp is the operator's line
   return hand;
 }
 
-function showHands(affordances, keep = null) {
+/** A pull the robot offers (beyond the paper): a pad where the open hand presses on the
+ * object, an arrow as far as it drags it, and an unseen ball around the pad for the clicks. */
+function pullOf(p) {
+  const g = new THREE.Group();
+  const from = new THREE.Vector3(...p.contact);
+  const dir = new THREE.Vector3(...p.direction).normalize();
+  g.add(new THREE.ArrowHelper(dir, from, Math.max(p.distance, 0.04), COLOURS.pull, 0.03, 0.02));
+  const pad = new THREE.Mesh(
+    new THREE.CylinderGeometry(0.025, 0.025, 0.008, 20),
+    new THREE.MeshLambertMaterial({ color: COLOURS.pull }),
+  );
+  pad.rotation.x = Math.PI / 2; // its axis up, the robot frame's z
+  pad.position.copy(from);
+  g.add(pad);
+  const pick = new THREE.Mesh(
+    new THREE.SphereGeometry(0.04, 12, 8),
+    new THREE.MeshBasicMaterial({ transparent: true, opacity: 0, depthWrite: false }),
+  );
+  pick.position.copy(from);
+  g.add(pick);
+  g.userData = { id: p.id, kind: 'pull', pull: p, pick };
+  return g;
+}
+
+/** The offer's hands and pulls (only `keep`'s, while it is executed); none for null. */
+function showHands(o, keep = null) {
   for (const h of [...hands.children]) {
     hands.remove(h);
-    h.traverse((o) => o.geometry && o.geometry.dispose());
+    h.traverse((c) => c.geometry && c.geometry.dispose());
   }
-  for (const a of affordances) if (keep === null || a.id === keep) hands.add(handOf(a));
+  if (o === null) return;
+  for (const a of o.affordances) if (keep === null || a.id === keep) hands.add(handOf(a));
+  for (const p of o.pulls) if (keep === null || p.id === keep) hands.add(pullOf(p));
 }
 
 const raycaster = new THREE.Raycaster();
@@ -127,9 +155,8 @@ const raycaster = new THREE.Raycaster();
 function pickAt(x, y) {
   const r = renderer.domElement.getBoundingClientRect();
   const ndc = new THREE.Vector2(((x - r.left) / r.width) * 2 - 1, -((y - r.top) / r.height) * 2 + 1);
-  if (!hands.visible) return null;
   raycaster.setFromCamera(ndc, camera);
-  const picks = hands.children.map((h) => h.userData.pick);
+  const picks = hands.children.filter((h) => h.visible).map((h) => h.userData.pick);
   const hit = raycaster.intersectObjects(picks, false)[0];
   return hit ? hit.object.parent.userData.id : null;
 }
@@ -158,6 +185,7 @@ let serverWall = null; // [wall, performance.now()]
 const QUIET_S = 5; // the server's heartbeat comes every 2 s: a link this quiet is in trouble
 let pendingCloud = null; // the `cloud` announcement whose binary message comes next
 let offer = null;
+let mode = null;
 let chosen = null;
 let retry = 500;
 
@@ -195,8 +223,9 @@ function receive(m) {
       offer = m;
       camera2d.showOffer(m);
       chosen = m.chosen;
-      showHands(m.affordances);
+      showHands(m);
       $('st-offer').textContent = `look ${m.look}: ${m.affordances.length} hands` +
+        (m.pulls.length ? `, ${m.pulls.length} pull${m.pulls.length === 1 ? '' : 's'}` : '') +
         (m.awaiting ? ', waiting for your choice' : '');
       break;
     case 'state':
@@ -204,10 +233,11 @@ function receive(m) {
       $('st-mode').textContent = m.mode;
       $('mode').value = m.mode;
       camera2d.setMode(m.mode);
-      hands.visible = m.mode !== 'manual'; // the manual mode's grasp is the operator's line
+      mode = m.mode;
+      for (const h of hands.children) if (h.userData.kind === 'hand') h.visible = mode !== 'manual';
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
-      if (m.phase === 'executing' && offer) showHands(offer.affordances, chosen);
-      if (m.phase === 'finished') showHands([]);
+      if (m.phase === 'executing' && offer) showHands(offer, chosen);
+      if (m.phase === 'finished') showHands(null);
       break;
     case 'log':
       if (m.replay) { // the log so far, on (re)connecting: it replaces what is listed
@@ -217,7 +247,7 @@ function receive(m) {
       for (const e of m.entries) {
         logLine(e.outcome ?? e.kind, `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`, e.t);
         count(e);
-        if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands([]);
+        if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands(null);
       }
       showFigures();
       break;
@@ -285,7 +315,7 @@ setInterval(() => {
 
 const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLine });
 
-$('clear').onclick = () => { showHands([]); send({ type: 'clear' }); };
+$('clear').onclick = () => { showHands(null); send({ type: 'clear' }); };
 $('stop').onclick = () => send({ type: 'stop' });
 $('abort').onclick = () => send({ type: 'abort' });
 $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
@@ -293,7 +323,9 @@ $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
 window.console_debug = {
   scene, world, camera, renderer, cloud, hands, pickAt,
-  hands_shown: () => hands.children.map((h) => h.userData.affordance),
+  hands_shown: () => hands.children.filter((h) => h.userData.kind === 'hand' && h.visible)
+    .map((h) => h.userData.affordance),
+  pulls_shown: () => hands.children.filter((h) => h.userData.kind === 'pull').map((h) => h.userData.pull),
   /** The client pixel (x, y) of hand `id`'s grasp centre, or null when it is not shown. */
   screenOf(id) {
     const h = hands.children.find((c) => c.userData.id === id);
