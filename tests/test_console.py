@@ -36,7 +36,7 @@ from affordgrasp.console._messages import (
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
-from affordgrasp.loop import Choose, Decision, Offer, Stop
+from affordgrasp.loop import Choose, Decision, Offer, Stop, SwitchMode
 from affordgrasp.robot import CameraFrame
 
 TOKEN = "test-token-not-secret"
@@ -291,6 +291,24 @@ def test_an_unknown_id_is_refused_and_one_decision_is_taken_per_question(
     assert "already taken" in r.reason and "affordance 4" in r.reason
     a.close()
     b.close()
+
+
+def test_a_switch_asked_for_between_decisions_is_shown_pending_until_it_applies(
+    server: ConsoleServer,
+) -> None:
+    """A mode switch sent while the robot is not asking (it looks, or executes) waits for the
+    next decision: every page's state says it is pending, and the next question is answered
+    with it, after which nothing is pending."""
+    c = Client(server)
+    c.until(lambda m: isinstance(m, LogMessage))
+    c.send({"type": "mode", "mode": "manual"})
+    pending = c.until(lambda m: isinstance(m, StateMessage) and m.pending is not None)
+    assert pending.pending == "a switch to manual"
+    t, got = _deciding(server.operator, _offer((1,)))
+    t.join(timeout=5)
+    assert got == [SwitchMode("manual")]
+    assert c.until(lambda m: isinstance(m, StateMessage) and m.pending is None)
+    c.close()
 
 
 def test_a_waiting_decision_becomes_stop_when_the_server_shuts_down() -> None:

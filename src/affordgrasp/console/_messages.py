@@ -164,12 +164,14 @@ class LinkInfo(_Message):
 
 class StateMessage(_Message):
     """The robot's state: the mode, what it does now (``phase``; during an execution,
-    ``execution_phase`` names the executor's phase), and the link."""
+    ``execution_phase`` names the executor's phase), a mode switch or stop the operator asked
+    for that waits for the next decision (``pending``, in words), and the link."""
 
     type: Literal["state"] = "state"
     mode: ModeName
     phase: Phase
     execution_phase: str | None
+    pending: str | None = None
     link: LinkInfo
 
 

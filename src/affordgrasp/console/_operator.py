@@ -219,6 +219,7 @@ class ConsoleOperator:
                     self._answer(control, client)
                 else:
                     self._control = control  # at the next decide() or interrupt()
+                    self._publish_state()  # the pages see it pending
                 return None
             return self._decide(message, client)
 
@@ -232,6 +233,7 @@ class ConsoleOperator:
             if self._control is not None:
                 control, self._control = self._control, None
                 self._show(offer, awaiting=False)
+                self._publish_state()
                 return control
             self._show(offer, awaiting=True)
             self._awaiting, self._decision = True, None
@@ -253,6 +255,8 @@ class ConsoleOperator:
             if offer is not self.offer:
                 self._show(offer, awaiting=False)
             control, self._control = self._control, None
+            if control is not None:
+                self._publish_state()
             return control
 
     def should_abort(self) -> bool:
@@ -365,6 +369,7 @@ class ConsoleOperator:
             mode=self._mode,
             phase=self._phase,
             execution_phase=self._execution_phase,
+            pending=None if self._control is None else _describe(self._control),
             link=LinkInfo(clients=self._clients, wall=time.time()),
         )
 

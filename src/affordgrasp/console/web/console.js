@@ -236,6 +236,7 @@ function receive(m) {
       mode = m.mode;
       for (const h of hands.children) if (h.userData.kind === 'hand') h.visible = mode !== 'manual';
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
+      $('st-pending').textContent = m.pending ? `${m.pending} at the next decision` : '';
       if (m.phase === 'executing' && offer) showHands(offer, chosen);
       if (m.phase === 'finished') showHands(null);
       break;
