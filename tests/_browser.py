@@ -57,16 +57,18 @@ def open_page(browser: Any, s: ConsoleServer, query: str = "") -> Any:
     return page
 
 
-def episode(s: ConsoleServer, bar: str) -> tuple[threading.Thread, list[Any]]:
-    """One semi-autonomous episode with the bar, the console its operator, on a thread; the
-    clouds cropped to the cell's boxes as ``affordgrasp console --sim`` does."""
+def episode(
+    s: ConsoleServer, bar: str, mode: str = "semi-autonomous"
+) -> tuple[threading.Thread, list[Any]]:
+    """One episode with the bar, the console its operator, on a thread; the clouds cropped to
+    the cell's boxes as ``affordgrasp console --sim`` does."""
     from affordgrasp.console import CropRegion
 
     def factory(cell: Any, seed: int) -> ConsoleOperator:
         s.crop_to(CropRegion((cell.source_box, cell.target_box)))
         return s.operator
 
-    return episode_on_thread(factory, bar)
+    return episode_on_thread(factory, bar, mode=mode)
 
 
 def wait_for_choice(page: Any) -> None:

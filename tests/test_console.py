@@ -36,7 +36,7 @@ from affordgrasp.console._messages import (
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
-from affordgrasp.loop import Choose, Decision, Offer, Stop
+from affordgrasp.loop import Choose, Decision, Offer, Stop, SwitchMode
 from affordgrasp.robot import CameraFrame
 
 TOKEN = "test-token-not-secret"
@@ -98,6 +98,42 @@ class Client:
 
     def close(self) -> None:
         self.ws.close()
+
+
+def test_a_quiet_link_still_gets_the_state_with_the_servers_clock(server: ConsoleServer) -> None:
+    """With nothing happening, a page is still sent the state every couple of seconds (the
+    heartbeat), each with the server's clock later than the last: the page tells a quiet link
+    from a dead one and the age of what it shows."""
+    c = Client(server)
+    c.until(lambda m: isinstance(m, LogMessage))  # the snapshot's last message
+    t0 = time.monotonic()
+    first = c.until(lambda m: isinstance(m, StateMessage), timeout_s=5)
+    second = c.until(lambda m: isinstance(m, StateMessage), timeout_s=5)
+    assert time.monotonic() - t0 >= 1.0, "a heartbeat, not a burst"
+    assert second.link.wall - first.link.wall >= 1.0
+    c.close()
+
+
+def test_a_client_too_far_behind_gets_what_is_current_instead_of_what_waits() -> None:
+    """More messages for a client than its queue holds: what waits is dropped, and the client
+    is sent the snapshot a reconnecting page gets (hello, state, log), then goes on."""
+    s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN, queue_size=16)
+    s.start()
+    try:
+        c = Client(s)
+        c.until(lambda m: isinstance(m, LogMessage))  # the first snapshot's last message
+        burst = [f'{{"type": "refused", "reason": "burst {i}"}}' for i in range(40)]
+        assert s._loop is not None
+        s._loop.call_soon_threadsafe(s._deliver, burst, None)  # at once, as a stalled link sees
+        c.until(lambda m: m.type == "hello", timeout_s=5)
+        c.until(lambda m: isinstance(m, LogMessage), timeout_s=5)
+        got = [m.reason for m in c.seen if isinstance(m, RefusedMessage)]
+        assert len(got) < 16 and "burst 39" not in got, got
+        c.send({"type": "abort"})  # the link still works
+        assert "nothing to abort" in c.refusal().reason
+        c.close()
+    finally:
+        s.stop()
 
 
 # --- security -----------------------------------------------------------------------------
@@ -257,6 +293,24 @@ def test_an_unknown_id_is_refused_and_one_decision_is_taken_per_question(
     b.close()
 
 
+def test_a_switch_asked_for_between_decisions_is_shown_pending_until_it_applies(
+    server: ConsoleServer,
+) -> None:
+    """A mode switch sent while the robot is not asking (it looks, or executes) waits for the
+    next decision: every page's state says it is pending, and the next question is answered
+    with it, after which nothing is pending."""
+    c = Client(server)
+    c.until(lambda m: isinstance(m, LogMessage))
+    c.send({"type": "mode", "mode": "manual"})
+    pending = c.until(lambda m: isinstance(m, StateMessage) and m.pending is not None)
+    assert pending.pending == "a switch to manual"
+    t, got = _deciding(server.operator, _offer((1,)))
+    t.join(timeout=5)
+    assert got == [SwitchMode("manual")]
+    assert c.until(lambda m: isinstance(m, StateMessage) and m.pending is None)
+    c.close()
+
+
 def test_a_waiting_decision_becomes_stop_when_the_server_shuts_down() -> None:
     """The loop is never left waiting on a console that is gone."""
     s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN)
@@ -400,6 +454,40 @@ def test_the_console_command_prints_a_url_whose_token_opens_it() -> None:
     finally:
         p.terminate()
         p.wait(timeout=10)
+
+
+def test_the_console_command_says_when_the_pages_modules_are_not_installed(
+    tmp_path: Any,
+) -> None:
+    """Started on a node_modules folder without the page's packages, the command says which
+    the page cannot load and how to install them (the page would otherwise stay blank); a
+    folder that is not there is refused before anything listens."""
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "affordgrasp.cli", "console", "--port", "0"]
+    p = subprocess.Popen(
+        [*command, "--web-modules", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert p.stdout is not None and p.stderr is not None
+        assert p.stdout.readline().startswith("console: open http://127.0.0.1:")
+        warning = p.stderr.readline()
+        missing = warning.partition("cannot load ")[2].partition(" from ")[0].split(", ")
+        assert "three" in missing and "npm ci" in warning, warning
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
+    gone = subprocess.run(
+        [*command, "--web-modules", str(tmp_path / "nowhere")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert gone.returncode != 0 and "no such folder" in gone.stderr, gone.stderr
 
 
 def _pixel(image: Any, point_robot: np.ndarray) -> list[float]:

@@ -5,8 +5,12 @@ the simulated cell behind it. What the canvas shows is checked by its pixels."""
 from __future__ import annotations
 
 import os
+import re
+import threading
+import time
 from typing import Any
 
+import numpy as np
 import pytest
 
 from _browser import (
@@ -19,6 +23,7 @@ from _browser import (
     wait_for_choice,
 )
 from affordgrasp.console import ConsoleServer
+from affordgrasp.loop import Choose, LoopEvent
 
 # --- without the cell -----------------------------------------------------------------------
 
@@ -48,11 +53,74 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
     page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
     assert page.inner_text("#st-mode") == "semi-autonomous"
     assert page.evaluate(COUNT_DRAWN) > 0
+    # What the loop logged shows once, with the episode's figures, before and after a drop.
+    for kind, detail, outcome in [("look", "look 0", None), ("execution", "placed", "placed")]:
+        server.operator.notify(
+            LoopEvent(1.0, kind, "semi-autonomous", detail, time.time(), outcome)
+        )
+    page.wait_for_function("document.querySelectorAll('#log li').length === 2")
+    assert page.inner_text("#figures").startswith("1 grasp: 1 placed, 0 failed")
     page.evaluate("window.console_debug.link().close()")
     page.wait_for_function("document.getElementById('st-link').textContent === 'reconnecting'")
     page.wait_for_function(
         "document.getElementById('st-link').textContent === 'connected'", timeout=10_000
     )
+    page.wait_for_timeout(300)  # the snapshot's log has come
+    assert page.locator("#log li").count() == 2, "the log so far replaces what was listed"
+    assert page.inner_text("#figures").startswith("1 grasp: 1 placed, 0 failed")
+    assert page.errors == []
+    page.close()
+
+
+def _offer_with_a_pull() -> Any:
+    """A look (real types, no robot) with one hand and one pull beside a small cloud."""
+    from affordgrasp.affordances import GraspAffordance, PullAffordance
+    from affordgrasp.geometry import SE3, BoxSpec
+    from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
+    from affordgrasp.loop import Offer, PullOffer
+    from affordgrasp.robot import CameraFrame
+
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    rng = np.random.default_rng(0)
+    points = (rng.uniform(-0.15, 0.15, (400, 3)) * [1, 1, 0.1] + [0.8, 0.0, 0.8]).astype(np.float32)
+    cloud = PointCloud(points, np.full((400, 3), 180, np.uint8), None, "robot")
+    frame = CameraFrame(cloud, SE3(), k, None, 0.0)
+    box = BoxSpec(center=(0.8, 0.0, 0.75), size=(0.4, 0.4, 0.2))
+    hand = GraspAffordance(
+        SE3.from_rotation_and_translation(np.eye(3), [0.75, 0.08, 0.85]), 0.05, id=0
+    )
+    pull = PullAffordance(np.array([0.85, -0.08, 0.82]), np.array([-1.0, 0.0, 0.0]), 0.08, 0, 0.01)
+    return Offer(
+        0,
+        "semi-autonomous",
+        (hand,),
+        None,
+        frame,
+        cloud,
+        SceneSpec(SE3(), box, k),
+        pulls=(PullOffer(1, pull, "right"),),
+    )
+
+
+def test_a_pull_the_robot_offers_is_drawn_and_chosen_by_a_click(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """The robot's offer of a pull shows as an arrow beside the hands; a click on it answers
+    the robot's question with that pull's id."""
+    page = open_page(browser, server)
+    offer = _offer_with_a_pull()
+    got: list[Any] = []
+    t = threading.Thread(target=lambda: got.append(server.operator.decide(offer)), daemon=True)
+    t.start()
+    page.wait_for_function(
+        "window.console_debug.pulls_shown().length === 1", timeout=10_000, polling=100
+    )
+    assert "1 pull" in page.inner_text("#st-offer")
+    at = page.evaluate("window.console_debug.screenOf(1)")
+    assert page.evaluate(f"window.console_debug.pickAt({at['x']}, {at['y']})") == 1
+    page.mouse.click(at["x"], at["y"])
+    t.join(timeout=10)
+    assert got == [Choose(1)]
     assert page.errors == []
     page.close()
 
@@ -100,6 +168,10 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     outcome.first.wait_for(timeout=240_000)
     text = outcome.first.inner_text()
     assert "execution" in text
+    age = page.inner_text("#st-age")  # the look shown, in the server's time
+    assert re.fullmatch(r"look \d+, \d+\.\d s old", age), age
+    figures = page.evaluate("window.console_debug.figures()")
+    assert figures["grasps"] == 1 and figures["placed"] == ("placed" in text)
     end_episode(page, t)
     (result,) = out
     assert not isinstance(result, BaseException), result
@@ -129,5 +201,72 @@ def test_the_abort_button_stops_a_running_grasp(
     (result,) = out
     assert not isinstance(result, BaseException), result
     assert [g.success for g in result.grasps] == [False]
+    assert page.errors == []
+    page.close()
+
+
+def _along_the_bar(offer: dict[str, Any]) -> list[list[float]]:
+    """(u, v) pixels of a 12 cm line along the bar on the offer's image: across the closing
+    direction of the highest grasp the extractor found on it (the test's operator knows where
+    the bar is)."""
+    from scipy.spatial.transform import Rotation
+
+    from affordgrasp.geometry import SE3
+
+    a = max(offer["affordances"], key=lambda a: a["position"][2])
+    w, x, y, z = a["quaternion"]
+    along = Rotation.from_quat([x, y, z, w]).as_matrix()[:, 1]
+    image = offer["image"]
+    T_camera_robot = SE3(np.array(image["T_robot_camera"])).inverse()
+    uv = []
+    for s in (-1, 1):
+        px, py, pz = T_camera_robot.apply((np.array(a["position"]) + s * 0.06 * along)[None])[0]
+        uv.append([image["fx"] * px / pz + image["cx"], image["fy"] * py / pz + image["cy"]])
+    return uv
+
+
+@pytest.mark.sim
+def test_a_line_drawn_on_the_camera_image_in_manual_mode_executes_a_grasp(
+    browser: Any, server: ConsoleServer, bar: str
+) -> None:
+    """In the manual mode the page shows the look's camera image; a line dragged along the
+    bar on it is sent, the robot grasps across it, and the log shows the outcome. A slip (a
+    drag too short to be a line) sends nothing."""
+    page = open_page(browser, server)
+    t, out = episode(server, bar, mode="manual")
+    page.wait_for_function(
+        "document.getElementById('st-offer').textContent.includes('waiting')"
+        " && window.console_debug.camera2d.loaded()",
+        timeout=240_000,
+        polling=500,
+    )
+    assert page.is_visible("#camera") and "drag a line" in page.inner_text("#camera .hint")
+    assert page.evaluate("window.console_debug.hands_shown().length") == 0, "no hands to choose"
+    offer = page.evaluate("window.console_debug.offer()")
+    assert offer["mode"] == "manual" and offer["image"]["url"]
+    ends = [
+        page.evaluate(f"window.console_debug.camera2d.toClient({u}, {v})")
+        for u, v in _along_the_bar(offer)
+    ]
+    page.mouse.move(ends[0]["x"], ends[0]["y"])  # a slip first
+    page.mouse.down()
+    page.mouse.move(ends[0]["x"] + 2, ends[0]["y"] + 1)
+    page.mouse.up()
+    page.locator("#log li.refused", has_text="drag further").wait_for(timeout=5_000)
+    assert "waiting" in page.inner_text("#st-offer")
+    page.mouse.move(ends[0]["x"], ends[0]["y"])
+    page.mouse.down()
+    page.mouse.move(ends[1]["x"], ends[1]["y"], steps=8)
+    page.mouse.up()
+    page.locator("#log li", has_text="line").first.wait_for(timeout=60_000)
+    outcome = page.locator("#log li.placed, #log li.failed, #log li.aborted")
+    outcome.first.wait_for(timeout=240_000)
+    text = outcome.first.inner_text()
+    end_episode(page, t)
+    (result,) = out
+    assert not isinstance(result, BaseException), result
+    assert result.grasp_executions == 1
+    assert result.grasps[0].by == "line" and result.grasps[0].mode == "manual"
+    assert result.grasps[0].success == ("placed" in text)
     assert page.errors == []
     page.close()

@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 from affordgrasp.errors import InputError
 
-PROTOCOL = 1  # bumped whenever a message changes shape
+PROTOCOL = 2  # bumped whenever a message changes shape
 
 ModeName = Literal["manual", "semi-autonomous", "autonomous"]
 Vec3 = tuple[float, float, float]
@@ -164,12 +164,14 @@ class LinkInfo(_Message):
 
 class StateMessage(_Message):
     """The robot's state: the mode, what it does now (``phase``; during an execution,
-    ``execution_phase`` names the executor's phase), and the link."""
+    ``execution_phase`` names the executor's phase), a mode switch or stop the operator asked
+    for that waits for the next decision (``pending``, in words), and the link."""
 
     type: Literal["state"] = "state"
     mode: ModeName
     phase: Phase
     execution_phase: str | None
+    pending: str | None = None
     link: LinkInfo
 
 
@@ -187,10 +189,12 @@ class LogEntry(_Message):
 
 
 class LogMessage(_Message):
-    """New log entries, oldest first (on connecting: the log so far)."""
+    """New log entries, oldest first. ``replay`` is true for the log so far, sent on
+    (re)connecting: it replaces what the page listed, and says nothing new happened."""
 
     type: Literal["log"] = "log"
     entries: list[LogEntry]
+    replay: bool = False
 
 
 class RefusedMessage(_Message):

@@ -120,13 +120,6 @@ def offer_message(offer: Offer, *, awaiting: bool) -> OfferMessage:
     )
 
 
-def _outcome(event: LoopEvent) -> str | None:
-    """An execution's or pull's outcome, the first word of the loop's account of it."""
-    if event.kind not in ("execution", "pull") or not event.detail:
-        return None
-    return event.detail.split(":")[0].split()[0]
-
-
 class ConsoleOperator:
     """The connected pages, together, as one operator of the robot loop.
 
@@ -179,8 +172,13 @@ class ConsoleOperator:
             out: list[ServerMessage] = [HelloMessage(), self._state()]
             if self._offer_message is not None:
                 out.append(self._offer_message)
-            out.append(LogMessage(entries=list(self._log)))
+            out.append(LogMessage(entries=list(self._log), replay=True))
             return out
+
+    def state(self) -> StateMessage:
+        """The state now: mode, phase, link (the server's heartbeat sends it)."""
+        with self._cv:
+            return self._state()
 
     def close(self) -> None:
         """The console shuts down: a waiting decision becomes Stop, an execution aborts."""
@@ -221,6 +219,7 @@ class ConsoleOperator:
                     self._answer(control, client)
                 else:
                     self._control = control  # at the next decide() or interrupt()
+                    self._publish_state()  # the pages see it pending
                 return None
             return self._decide(message, client)
 
@@ -234,6 +233,7 @@ class ConsoleOperator:
             if self._control is not None:
                 control, self._control = self._control, None
                 self._show(offer, awaiting=False)
+                self._publish_state()
                 return control
             self._show(offer, awaiting=True)
             self._awaiting, self._decision = True, None
@@ -255,6 +255,8 @@ class ConsoleOperator:
             if offer is not self.offer:
                 self._show(offer, awaiting=False)
             control, self._control = self._control, None
+            if control is not None:
+                self._publish_state()
             return control
 
     def should_abort(self) -> bool:
@@ -357,7 +359,7 @@ class ConsoleOperator:
             mode=event.mode,
             detail=event.detail,
             wall=event.wall,
-            outcome=_outcome(event),
+            outcome=event.outcome,
         )
         self._log.append(entry)
         self._sink(LogMessage(entries=[entry]), None)
@@ -367,6 +369,7 @@ class ConsoleOperator:
             mode=self._mode,
             phase=self._phase,
             execution_phase=self._execution_phase,
+            pending=None if self._control is None else _describe(self._control),
             link=LinkInfo(clients=self._clients, wall=time.time()),
         )
 

@@ -58,7 +58,8 @@ from affordgrasp.console._operator import ConsoleOperator
 from affordgrasp.console._stream import CloudStream, CropRegion
 from affordgrasp.errors import InputError
 
-QUEUE_SIZE = 1000  # messages waiting for one client before it is dropped (it may reconnect)
+HEARTBEAT_S = 2.0  # a state message this often, so a page tells a quiet link from a dead one
+QUEUE_SIZE = 1000  # messages waiting for one client before it starts again from a snapshot
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 # The npm modules the page loads (web/package.json), beside src/ in the source tree.
 WEB_MODULES = Path(__file__).resolve().parents[3] / "web" / "node_modules"
@@ -135,6 +136,8 @@ class ConsoleServer:
             (default: the source tree's ``web/node_modules``, which ``make install`` fills).
         allow_origins: Other origins a websocket may come from, as ``https://host[:port]``:
             a reverse proxy's that terminates TLS and serves the page under its own name.
+        queue_size: Messages waiting for one client (a slow link) beyond which what waits is
+            dropped and the client is sent what is current instead, as on reconnecting.
 
     Attributes:
         token: The token.
@@ -152,6 +155,7 @@ class ConsoleServer:
         crop: CropRegion | None = None,
         web_modules: Path | None = None,
         allow_origins: Sequence[str] = (),
+        queue_size: int = QUEUE_SIZE,
     ) -> None:
         if not 0 <= port < 65536:
             raise InputError(f"a TCP port is 0-65535, got {port}")
@@ -163,12 +167,22 @@ class ConsoleServer:
                     f"got {o!r} (e.g. https://robot.example.org, the reverse proxy's address)"
                 )
         self.allow_origins = tuple(allow_origins)
+        if queue_size < 16:
+            raise InputError(
+                f"queue_size must be at least 16 (a snapshot's messages), got {queue_size}"
+            )
+        self.queue_size = int(queue_size)
         if token is not None and not token.strip():
             raise InputError("the token must not be empty; leave it out to have one generated")
         self.operator = operator
         self.host, self.port = host, port
         self.token = token if token is not None else secrets.token_urlsafe(24)
         self.stream = CloudStream(voxel=voxel, crop=crop)
+        if web_modules is not None and not Path(web_modules).is_dir():
+            raise InputError(
+                f"no such folder for the page's npm packages: {web_modules} "
+                "(npm ci on web/package-lock.json makes it)"
+            )
         self.web_modules = Path(web_modules) if web_modules is not None else WEB_MODULES
         self._clients: dict[str, asyncio.Queue[str | bytes]] = {}
         self._names = itertools.count(1)
@@ -208,6 +222,14 @@ class ConsoleServer:
         either name) and ``allow_origins`` (a reverse proxy's, which serves the page)."""
         names = LOOPBACK[:2] if self.host in LOOPBACK else (self.host,)
         return {f"http://{n}:{self.port}" for n in names} | set(self.allow_origins)
+
+    @property
+    def modules(self) -> ModuleMap:
+        """The page's module graph (found on first use): ``missing`` lists what the page
+        imports but is not installed."""
+        if self._modules is None:
+            self._modules = ModuleMap.build(self.web_modules)
+        return self._modules
 
     def crop_to(self, crop: CropRegion | None) -> None:
         """Crop the clouds sent from now on to ``crop`` (None: the whole view); the next look's
@@ -250,8 +272,19 @@ class ConsoleServer:
     @contextlib.asynccontextmanager
     async def _lifespan(self, app: Starlette) -> AsyncIterator[None]:
         self._loop = asyncio.get_running_loop()
+        beat = asyncio.create_task(self._heartbeat())
         yield
+        beat.cancel()
         self._loop = None
+
+    async def _heartbeat(self) -> None:
+        """The state (with the server's clock) to every page every ``HEARTBEAT_S``: while the
+        robot waits for a decision nothing else is sent, and the page must still see that its
+        link is alive and how old what it shows is."""
+        while True:
+            await asyncio.sleep(HEARTBEAT_S)
+            if self._clients:
+                self._deliver([dump(self.operator.state())], None)
 
     # --- messages out -----------------------------------------------------------------------
 
@@ -294,9 +327,7 @@ class ConsoleServer:
     async def _index(self, request: Request) -> Response:
         """The page, with the token (percent-encoded: safe in HTML, JSON and URLs alike) in its
         import map and for its websocket."""
-        if self._modules is None:
-            self._modules = ModuleMap.build(self.web_modules)
-        imports = self._modules.import_map(self.token)
+        imports = self.modules.import_map(self.token)
         html = page_file("index.html").replace("{{importmap}}", imports)
         html = html.replace("{{token}}", quote(self.token, safe=""))
         return Response(html, media_type="text/html", headers={"Cache-Control": "no-store"})
@@ -314,7 +345,7 @@ class ConsoleServer:
         if package in SERVED and not (self.web_modules / package).is_dir():
             return PlainTextResponse(
                 f"{package} is not installed in {self.web_modules}: run make install "
-                "(npm ci --prefix web)",
+                "(npm ci --prefix web), or name the folder with --web-modules",
                 503,
             )
         path = vendor_path(self.web_modules, rel)
@@ -339,7 +370,7 @@ class ConsoleServer:
     async def _ws(self, websocket: WebSocket) -> None:
         await websocket.accept()
         name = f"client {next(self._names)}"
-        queue: asyncio.Queue[str | bytes] = asyncio.Queue(QUEUE_SIZE)
+        queue: asyncio.Queue[str | bytes] = asyncio.Queue(self.queue_size)
         self._welcome(queue)
         self._clients[name] = queue
         self.operator.set_clients(len(self._clients))

@@ -3,11 +3,12 @@
 // (their JSON schema is /schema.json); poses are in the robot frame (z up), metres, wxyz.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { cameraPanel } from './manual.js';
 import { installXR } from './xr.js';
 
 const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
 const BACKGROUND = 0x16181d;
-const COLOURS = { green: 0x22c55e, red: 0xef4444, unlabelled: 0xfacc15 };
+const COLOURS = { green: 0x22c55e, red: 0xef4444, unlabelled: 0xfacc15, pull: 0xf97316 };
 const FINGER = { thick: 0.012, deep: 0.02, long: 0.05 }; // m: a simple parallel hand
 const CLICK_SLOP_PX = 5; // a pointer that moved more than this dragged the view, did not click
 
@@ -116,16 +117,44 @@ function handOf(a) {
   hand.position.set(...a.position);
   const [w, x, y, z] = a.quaternion;
   hand.quaternion.set(x, y, z, w);
-  hand.userData = { id: a.id, affordance: a, pick };
+  hand.userData = { id: a.id, kind: 'hand', affordance: a, pick };
+  hand.visible = mode !== 'manual'; // the manual mode's grasp is the operator's line
   return hand;
 }
 
-function showHands(affordances, keep = null) {
+/** A pull the robot offers (beyond the paper): a pad where the open hand presses on the
+ * object, an arrow as far as it drags it, and an unseen ball around the pad for the clicks. */
+function pullOf(p) {
+  const g = new THREE.Group();
+  const from = new THREE.Vector3(...p.contact);
+  const dir = new THREE.Vector3(...p.direction).normalize();
+  g.add(new THREE.ArrowHelper(dir, from, Math.max(p.distance, 0.04), COLOURS.pull, 0.03, 0.02));
+  const pad = new THREE.Mesh(
+    new THREE.CylinderGeometry(0.025, 0.025, 0.008, 20),
+    new THREE.MeshLambertMaterial({ color: COLOURS.pull }),
+  );
+  pad.rotation.x = Math.PI / 2; // its axis up, the robot frame's z
+  pad.position.copy(from);
+  g.add(pad);
+  const pick = new THREE.Mesh(
+    new THREE.SphereGeometry(0.04, 12, 8),
+    new THREE.MeshBasicMaterial({ transparent: true, opacity: 0, depthWrite: false }),
+  );
+  pick.position.copy(from);
+  g.add(pick);
+  g.userData = { id: p.id, kind: 'pull', pull: p, pick };
+  return g;
+}
+
+/** The offer's hands and pulls (only `keep`'s, while it is executed); none for null. */
+function showHands(o, keep = null) {
   for (const h of [...hands.children]) {
     hands.remove(h);
-    h.traverse((o) => o.geometry && o.geometry.dispose());
+    h.traverse((c) => c.geometry && c.geometry.dispose());
   }
-  for (const a of affordances) if (keep === null || a.id === keep) hands.add(handOf(a));
+  if (o === null) return;
+  for (const a of o.affordances) if (keep === null || a.id === keep) hands.add(handOf(a));
+  for (const p of o.pulls) if (keep === null || p.id === keep) hands.add(pullOf(p));
 }
 
 const raycaster = new THREE.Raycaster();
@@ -134,7 +163,7 @@ function pickAt(x, y) {
   const r = renderer.domElement.getBoundingClientRect();
   const ndc = new THREE.Vector2(((x - r.left) / r.width) * 2 - 1, -((y - r.top) / r.height) * 2 + 1);
   raycaster.setFromCamera(ndc, camera);
-  const picks = hands.children.map((h) => h.userData.pick);
+  const picks = hands.children.filter((h) => h.visible).map((h) => h.userData.pick);
   const hit = raycaster.intersectObjects(picks, false)[0];
   return hit ? hit.object.parent.userData.id : null;
 }
@@ -156,15 +185,20 @@ function choose(id) {
   chosen = id;
   send({ type: 'choose', id });
 }
-function clear() { showHands([]); send({ type: 'clear' }); }
+function clear() { showHands(null); send({ type: 'clear' }); }
 function abort() { send({ type: 'abort' }); }
 
 // --- the link -------------------------------------------------------------------------------
 
 let ws = null;
 let lastMessage = null; // performance.now() of the last message received
+// The server's clock (time.time(), s) as of a local instant: the ages shown are in its time,
+// whatever this machine's clock says.
+let serverWall = null; // [wall, performance.now()]
+const QUIET_S = 5; // the server's heartbeat comes every 2 s: a link this quiet is in trouble
 let pendingCloud = null; // the `cloud` announcement whose binary message comes next
 let offer = null;
+let mode = null;
 let chosen = null;
 let retry = 500;
 
@@ -172,7 +206,7 @@ function connect() {
   const scheme = location.protocol === 'https:' ? 'wss' : 'ws';
   ws = new WebSocket(`${scheme}://${location.host}/ws?token=${TOKEN}`);
   ws.binaryType = 'arraybuffer';
-  ws.onopen = () => { retry = 500; setLink('connected'); };
+  ws.onopen = () => { retry = 500; linkOpen = true; lastMessage = performance.now(); };
   ws.onmessage = (e) => {
     lastMessage = performance.now();
     if (e.data instanceof ArrayBuffer) {
@@ -183,7 +217,8 @@ function connect() {
     receive(JSON.parse(e.data));
   };
   ws.onclose = () => {
-    setLink('reconnecting');
+    linkOpen = false;
+    setLink('reconnecting', false);
     setTimeout(connect, retry);
     retry = Math.min(retry * 2, 5000);
   };
@@ -199,28 +234,57 @@ function receive(m) {
     case 'hello': break;
     case 'offer':
       offer = m;
+      camera2d.showOffer(m);
       chosen = m.chosen;
-      showHands(m.affordances);
+      showHands(m);
       $('st-offer').textContent = `look ${m.look}: ${m.affordances.length} hands` +
+        (m.pulls.length ? `, ${m.pulls.length} pull${m.pulls.length === 1 ? '' : 's'}` : '') +
         (m.awaiting ? ', waiting for your choice' : '');
       break;
     case 'state':
+      serverWall = [m.link.wall, performance.now()];
       $('st-mode').textContent = m.mode;
       $('mode').value = m.mode;
+      camera2d.setMode(m.mode);
+      mode = m.mode;
+      for (const h of hands.children) if (h.userData.kind === 'hand') h.visible = mode !== 'manual';
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
-      if (m.phase === 'executing' && offer) showHands(offer.affordances, chosen);
-      if (m.phase === 'finished') showHands([]);
+      $('st-pending').textContent = m.pending ? `${m.pending} at the next decision` : '';
+      if (m.phase === 'executing' && offer) showHands(offer, chosen);
+      if (m.phase === 'finished') showHands(null);
       break;
     case 'log':
+      if (m.replay) { // the log so far, on (re)connecting: it replaces what is listed
+        $('log').replaceChildren();
+        figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
+      }
       for (const e of m.entries) {
         logLine(e.outcome ?? e.kind, `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`, e.t);
-        if (e.kind === 'execution' || e.kind === 'pull') showHands([]);
+        count(e);
+        if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands(null);
       }
+      showFigures();
       break;
     case 'refused': logLine('refused', `refused${m.of ? ` ${m.of}` : ''}: ${m.reason}`); break;
     case 'cloud': pendingCloud = m; break;
     default: logLine('refused', `unknown message ${m.type}`);
   }
+}
+
+// The episode's figures so far, from the log: grasp executions by outcome, and pulls.
+let figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
+
+function count(e) {
+  if (e.kind === 'pull') figures.pulls++;
+  if (e.kind !== 'execution') return;
+  figures.grasps++;
+  if (e.outcome in figures) figures[e.outcome]++;
+}
+
+function showFigures() {
+  const f = figures;
+  $('figures').textContent = `${f.grasps} grasp${f.grasps === 1 ? '' : 's'}: ${f.placed} placed, ` +
+    `${f.failed} failed, ${f.aborted} aborted; ${f.pulls} pull${f.pulls === 1 ? '' : 's'}`;
 }
 
 function logLine(cls, text, t = null) {
@@ -238,15 +302,32 @@ function logLine(cls, text, t = null) {
   log.scrollTop = log.scrollHeight;
 }
 
-function setLink(state) {
+let linkOpen = false;
+
+function setLink(text, good) {
   const el = $('st-link');
-  el.textContent = state;
-  el.className = state === 'connected' ? 'good' : 'bad';
+  el.textContent = text;
+  el.className = good ? 'good' : 'bad';
 }
 
+/** The server's clock now, s, or null before it said. */
+function serverNow() {
+  return serverWall === null ? null : serverWall[0] + (performance.now() - serverWall[1]) / 1000;
+}
+
+// The link's state, and the age of the look shown (its cloud and hands), in the server's time.
 setInterval(() => {
-  $('st-age').textContent = lastMessage === null ? '-' : `${((performance.now() - lastMessage) / 1000).toFixed(1)} s`;
+  if (linkOpen) {
+    const quiet = lastMessage === null ? 0 : (performance.now() - lastMessage) / 1000;
+    if (quiet > QUIET_S) setLink(`quiet ${quiet.toFixed(0)} s`, false);
+    else setLink('connected', true);
+  }
+  const now = serverNow();
+  $('st-age').textContent = offer === null || now === null
+    ? '-' : `look ${offer.look}, ${Math.max(0, now - offer.wall).toFixed(1)} s old`;
 }, 250);
+
+const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLine });
 
 $('clear').onclick = clear;
 $('stop').onclick = () => send({ type: 'stop' });
@@ -256,7 +337,9 @@ $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
 window.console_debug = {
   scene, world, camera, renderer, cloud, hands, pickAt,
-  hands_shown: () => hands.children.map((h) => h.userData.affordance),
+  hands_shown: () => hands.children.filter((h) => h.userData.kind === 'hand' && h.visible)
+    .map((h) => h.userData.affordance),
+  pulls_shown: () => hands.children.filter((h) => h.userData.kind === 'pull').map((h) => h.userData.pull),
   /** The client pixel (x, y) of hand `id`'s grasp centre, or null when it is not shown. */
   screenOf(id) {
     const h = hands.children.find((c) => c.userData.id === id);
@@ -268,6 +351,9 @@ window.console_debug = {
     return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
   },
   render: () => renderer.render(scene, camera),
+  offer: () => offer,
+  figures: () => ({ ...figures }),
+  camera2d: camera2d.debug,
   link: () => ws,
   xr: xr.debug,
 };

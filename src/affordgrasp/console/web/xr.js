@@ -62,7 +62,8 @@ async function emulatorIfAsked(log) {
 /**
  * VR for the page. `page` gives what it shares: renderer, scene, camera, controls (the
  * OrbitControls, whose camera is put back after a session), world (the robot-frame group),
- * hands (the hands group; each hand's userData has its id and its pick box), and the operator's
+ * hands (the group of offered hands and pulls; each one's userData has its id and its pick
+ * box, which takes the clicks and the rays), and the operator's
  * commands choose(id), clear() and abort(), and log(cls, text). Returns `update()`, to call
  * in the animation loop before rendering (it polls the controllers' buttons), and `debug`, for
  * the page's tests.
@@ -81,10 +82,11 @@ export function installXR(page) {
   const button = document.getElementById('xr');
   const raycaster = new THREE.Raycaster();
 
-  /** The hand the controller's ray meets first (its pick box), and how far, or null. */
+  /** The hand (or pull) the controller's ray meets first (its pick box), and how far, or null.
+   * Only those shown: the manual mode hides the hands, as a click cannot reach them there. */
   function aimed(controller) {
     raycaster.setFromXRController(controller);
-    const picks = hands.children.map((h) => h.userData.pick);
+    const picks = hands.children.filter((h) => h.visible).map((h) => h.userData.pick);
     const hit = raycaster.intersectObjects(picks, false)[0];
     return hit ? { hand: hit.object.parent, distance: hit.distance } : null;
   }
@@ -126,7 +128,8 @@ export function installXR(page) {
       const ray = c.children[0];
       c.userData.hovered = hit ? hit.hand.userData.id : null;
       ray.scale.z = hit ? hit.distance : RAY_M;
-      ray.material.color.set(hit ? hit.hand.children[0].material.color : RAY_COLOUR);
+      // The target's colour: that of its first mesh (a hand's finger, a pull's arrow head).
+      ray.material.color.set(hit ? hit.hand.getObjectByProperty('isMesh', true).material.color : RAY_COLOUR);
       const gamepad = c.userData.source?.gamepad;
       if (!gamepad) continue;
       const now = gamepad.buttons.map((b) => b.pressed);
