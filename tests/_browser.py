@@ -8,6 +8,8 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
+
 from _episode_thread import episode_on_thread
 from affordgrasp.console import ConsoleOperator, ConsoleServer
 
@@ -69,6 +71,36 @@ def episode(
         return s.operator
 
     return episode_on_thread(factory, bar, mode=mode)
+
+
+def offer_with_a_pull() -> Any:
+    """A look (real types, no robot) with one hand and one pull beside a small cloud."""
+    from affordgrasp.affordances import GraspAffordance, PullAffordance
+    from affordgrasp.geometry import SE3, BoxSpec
+    from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
+    from affordgrasp.loop import Offer, PullOffer
+    from affordgrasp.robot import CameraFrame
+
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    rng = np.random.default_rng(0)
+    points = (rng.uniform(-0.15, 0.15, (400, 3)) * [1, 1, 0.1] + [0.8, 0.0, 0.8]).astype(np.float32)
+    cloud = PointCloud(points, np.full((400, 3), 180, np.uint8), None, "robot")
+    frame = CameraFrame(cloud, SE3(), k, None, 0.0)
+    box = BoxSpec(center=(0.8, 0.0, 0.75), size=(0.4, 0.4, 0.2))
+    hand = GraspAffordance(
+        SE3.from_rotation_and_translation(np.eye(3), [0.75, 0.08, 0.85]), 0.05, id=0
+    )
+    pull = PullAffordance(np.array([0.85, -0.08, 0.82]), np.array([-1.0, 0.0, 0.0]), 0.08, 0, 0.01)
+    return Offer(
+        0,
+        "semi-autonomous",
+        (hand,),
+        None,
+        frame,
+        cloud,
+        SceneSpec(SE3(), box, k),
+        pulls=(PullOffer(1, pull, "right"),),
+    )
 
 
 def wait_for_choice(page: Any) -> None:

@@ -19,6 +19,7 @@ from _browser import (
     clickable_green,
     end_episode,
     episode,
+    offer_with_a_pull,
     open_page,
     wait_for_choice,
 )
@@ -72,43 +73,13 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
     page.close()
 
 
-def _offer_with_a_pull() -> Any:
-    """A look (real types, no robot) with one hand and one pull beside a small cloud."""
-    from affordgrasp.affordances import GraspAffordance, PullAffordance
-    from affordgrasp.geometry import SE3, BoxSpec
-    from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
-    from affordgrasp.loop import Offer, PullOffer
-    from affordgrasp.robot import CameraFrame
-
-    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
-    rng = np.random.default_rng(0)
-    points = (rng.uniform(-0.15, 0.15, (400, 3)) * [1, 1, 0.1] + [0.8, 0.0, 0.8]).astype(np.float32)
-    cloud = PointCloud(points, np.full((400, 3), 180, np.uint8), None, "robot")
-    frame = CameraFrame(cloud, SE3(), k, None, 0.0)
-    box = BoxSpec(center=(0.8, 0.0, 0.75), size=(0.4, 0.4, 0.2))
-    hand = GraspAffordance(
-        SE3.from_rotation_and_translation(np.eye(3), [0.75, 0.08, 0.85]), 0.05, id=0
-    )
-    pull = PullAffordance(np.array([0.85, -0.08, 0.82]), np.array([-1.0, 0.0, 0.0]), 0.08, 0, 0.01)
-    return Offer(
-        0,
-        "semi-autonomous",
-        (hand,),
-        None,
-        frame,
-        cloud,
-        SceneSpec(SE3(), box, k),
-        pulls=(PullOffer(1, pull, "right"),),
-    )
-
-
 def test_a_pull_the_robot_offers_is_drawn_and_chosen_by_a_click(
     browser: Any, server: ConsoleServer
 ) -> None:
     """The robot's offer of a pull shows as an arrow beside the hands; a click on it answers
     the robot's question with that pull's id."""
     page = open_page(browser, server)
-    offer = _offer_with_a_pull()
+    offer = offer_with_a_pull()
     got: list[Any] = []
     t = threading.Thread(target=lambda: got.append(server.operator.decide(offer)), daemon=True)
     t.start()

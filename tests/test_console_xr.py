@@ -5,12 +5,21 @@ are posed and their buttons pressed through IWER, as a headset's runtime would r
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import pytest
 
-from _browser import end_episode, episode, green_ids, open_page, wait_for_choice
+from _browser import (
+    end_episode,
+    episode,
+    green_ids,
+    offer_with_a_pull,
+    open_page,
+    wait_for_choice,
+)
 from affordgrasp.console import ConsoleServer
+from affordgrasp.loop import Choose
 
 # xr-standard button indices of a Touch controller (xr.js's mapping).
 TRIGGER, A, B = 0, 4, 5
@@ -66,6 +75,14 @@ HOLD_WHEN_RUNNING = f"""(button) => {{
 }}"""
 
 
+def _open_emulated(browser: Any, server: ConsoleServer, query: str = "&xr=emulate") -> Any:
+    """A page of the console with the emulator; ``page.errors`` also gets what is logged as an
+    error: an exception in a session's frame callback is reported only so (WebXR; IWER)."""
+    page = open_page(browser, server, query)
+    page.on("console", lambda m: m.type == "error" and page.errors.append(m.text))
+    return page
+
+
 def _enter_vr(page: Any) -> None:
     """Click Enter VR (shown once the emulator says immersive-vr is supported) and wait for the
     session; the emulated headset looks down at the box, as an operator at the table does."""
@@ -112,11 +129,33 @@ def test_without_a_headset_or_the_emulator_no_enter_vr_is_offered(
     browser: Any, server: ConsoleServer
 ) -> None:
     """Headless Chromium has no immersive-vr: the page says so by hiding Enter VR, and works."""
-    page = open_page(browser, server)
+    page = _open_emulated(browser, server, "")
     page.wait_for_function("window.console_debug.xr.supported === false", timeout=10_000)
     assert not page.is_visible("#xr")
     assert page.evaluate("window.console_debug.xr.xrDevice") is None
     page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
+    assert page.errors == []
+    page.close()
+
+
+def test_in_emulated_vr_the_trigger_on_a_pull_chooses_it(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """A pull the robot offers is a target for the rays as a hand is: the trigger on it
+    answers the robot's question with that pull's id."""
+    page = _open_emulated(browser, server)
+    got: list[Any] = []
+    offer = offer_with_a_pull()
+    t = threading.Thread(target=lambda: got.append(server.operator.decide(offer)), daemon=True)
+    t.start()
+    page.wait_for_function(
+        "window.console_debug.pulls_shown().length === 1", timeout=10_000, polling=100
+    )
+    _enter_vr(page)
+    assert _aim_right_at(page, [1]) == 1
+    _press(page, TRIGGER)
+    t.join(timeout=10)
+    assert got == [Choose(1)]
     assert page.errors == []
     page.close()
 
@@ -129,7 +168,7 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     upright with the box in front of the operator and the green hands drawn; the right
     controller's trigger, its ray on a green hand, makes the robot execute that very grasp, and
     the log shows the outcome. Leaving VR puts the desktop view back."""
-    page = open_page(browser, server, "&xr=emulate")
+    page = _open_emulated(browser, server)
     t, out = episode(server, bar)
     wait_for_choice(page)
     desktop_eye = page.evaluate("window.console_debug.camera.position.toArray()")
@@ -176,7 +215,7 @@ def test_in_emulated_vr_a_clears_the_hands_and_b_aborts_a_grasp(
 ) -> None:
     """The right controller's A forgets the offered hands and the robot looks again (a fresh
     offer); B, pressed as the chosen grasp starts to run, aborts it, and the log says so."""
-    page = open_page(browser, server, "&xr=emulate")
+    page = _open_emulated(browser, server)
     t, out = episode(server, bar)
     wait_for_choice(page)
     _enter_vr(page)
