@@ -167,7 +167,8 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     """With the emulator, Enter VR starts an immersive session in which the robot frame stands
     upright with the box in front of the operator and the green hands drawn; the right
     controller's trigger, its ray on a green hand, makes the robot execute that very grasp, and
-    the log shows the outcome. Leaving VR puts the desktop view back."""
+    the log shows the outcome, in the page and on the left controller's panel. Leaving VR puts
+    the desktop view back."""
     page = _open_emulated(browser, server)
     t, out = episode(server, bar)
     wait_for_choice(page)
@@ -194,6 +195,11 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     outcome.first.wait_for(timeout=240_000)
     text = outcome.first.inner_text()
     assert "execution" in text
+    # The headset's view of it: the left controller's panel shows the log's last line.
+    page.wait_for_function(
+        "window.console_debug.xr.panelText()?.includes('execution')", timeout=10_000
+    )
+    assert "semi-autonomous" in page.evaluate("window.console_debug.xr.panelText()")
     page.click("#xr")  # Exit VR: the side panel stays above the emulator's view
     page.wait_for_function("!window.console_debug.renderer.xr.isPresenting", timeout=10_000)
     assert page.evaluate("window.console_debug.world.quaternion.w") == 1

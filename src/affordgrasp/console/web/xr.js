@@ -2,9 +2,11 @@
 // supported), the robot-frame `world` stood upright around the operator while presenting, and
 // two controllers whose rays pick hands. The trigger on a hand chooses it (as a click does);
 // A or X clears the hands (the Clear button), B or Y aborts (the Abort button): the xr-standard
-// mapping of Meta's Touch controllers, buttons 4 and 5. With `xr=emulate` in the page's URL,
+// mapping of Meta's Touch controllers, buttons 4 and 5. The left controller carries the status
+// (xr_panel.js). With `xr=emulate` in the page's URL,
 // Meta's emulator IWER stands in for a headset (an operator without one, and the page's tests).
 import * as THREE from 'three';
+import { statusPanel } from './xr_panel.js';
 
 // Where the operator stands in VR, in the robot frame (metres, z up): beside the source box on
 // the robot's left, facing it (robot -y), its near half within arm's reach, the robot to the
@@ -72,7 +74,8 @@ export function installXR(page) {
   const { renderer, scene, camera, controls, world, hands } = page;
   renderer.xr.enabled = true;
   // For the page's tests: the emulated device (with xr=emulate), whether immersive-vr is
-  // supported once known, and which hand each controller's ray is on (by handedness).
+  // supported once known, which hand each controller's ray is on (by handedness), and what the
+  // left controller's status panel shows (panelText, null when it is on no controller).
   const debug = {
     xrDevice: null,
     supported: null,
@@ -81,6 +84,8 @@ export function installXR(page) {
   };
   const button = document.getElementById('xr');
   const raycaster = new THREE.Raycaster();
+  const panel = statusPanel();
+  debug.panelText = () => (panel.mesh.parent ? panel.text() : null);
 
   /** The hand (or pull) the controller's ray meets first (its pick box), and how far, or null.
    * Only those shown: the manual mode hides the hands, as a click cannot reach them there. */
@@ -100,8 +105,14 @@ export function installXR(page) {
       new THREE.BoxGeometry(0.025, 0.025, 0.1).translate(0, 0, 0.05),
       new THREE.MeshLambertMaterial({ color: 0x9ca3af }),
     ));
-    controller.addEventListener('connected', (e) => { controller.userData.source = e.data; });
-    controller.addEventListener('disconnected', () => { controller.userData.source = null; });
+    controller.addEventListener('connected', (e) => {
+      controller.userData.source = e.data;
+      if (e.data.handedness === 'left') controller.add(panel.mesh);
+    });
+    controller.addEventListener('disconnected', () => {
+      controller.userData.source = null;
+      controller.remove(panel.mesh);
+    });
     controller.addEventListener('select', () => {
       const hit = aimed(controller);
       if (hit === null) return;
@@ -123,6 +134,7 @@ export function installXR(page) {
    * (a button acts once as it goes down, not for as long as it is held). */
   function update() {
     if (!renderer.xr.isPresenting) return;
+    panel.update();
     for (const c of controllers) {
       const hit = c.userData.source === null ? null : aimed(c);
       const ray = c.children[0];
