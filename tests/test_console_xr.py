@@ -85,15 +85,11 @@ def _open_emulated(browser: Any, server: ConsoleServer, query: str = "&xr=emulat
 
 def _enter_vr(page: Any) -> None:
     """Click Enter VR (shown once the emulator says immersive-vr is supported) and wait for the
-    session; the emulated headset looks down at the box, as an operator at the table does."""
+    session (the page's emulated headset looks down at the box, as an operator at it does)."""
     page.wait_for_function("window.console_debug.xr.supported === true", timeout=10_000)
     assert page.inner_text("#xr") == "Enter VR"
     page.click("#xr")
     page.wait_for_function("window.console_debug.renderer.xr.isPresenting", timeout=10_000)
-    page.evaluate(
-        "(() => { const q = window.console_debug.xr.xrDevice.quaternion;"
-        " const a = -0.6 / 2; q.set(Math.sin(a), 0, 0, Math.cos(a)); })()"
-    )
 
 
 def _aim_right_at(page: Any, ids: list[int]) -> int:

@@ -14,6 +14,7 @@ import { statusPanel } from './xr_panel.js';
 const STANCE = { at: new THREE.Vector3(0.66, 0.85, 0), facing: new THREE.Vector3(0, -1, 0) };
 const BUTTON = { clear: 4, abort: 5 }; // xr-standard indices on Touch: A/X = 4, B/Y = 5
 const RAY_M = 3; // length of a controller's ray that hits nothing
+const EMULATED_PITCH = -0.6; // rad: the emulated headset looks down at the box, as one at a table
 const RAY_COLOUR = 0xe5e7eb; // on a hand, the ray takes the hand's colour
 
 /** The rotation (robot frame -> local-floor, y up) and offset that put the operator at STANCE:
@@ -50,6 +51,7 @@ async function emulatorIfAsked(log) {
   try {
     const { XRDevice, metaQuest3 } = await import('iwer');
     const device = new XRDevice(metaQuest3);
+    device.quaternion.set(Math.sin(EMULATED_PITCH / 2), 0, 0, Math.cos(EMULATED_PITCH / 2));
     device.installRuntime({ forceInstall: true });
     // The emulator draws the session over the whole window: the status line and the side
     // panel (log, buttons, Exit VR) stay above it.
