@@ -9,6 +9,7 @@ import threading
 from typing import Any
 
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 from _browser import (
     end_episode,
@@ -102,7 +103,7 @@ def _aim_right_at(page: Any, ids: list[int]) -> int:
                 page.wait_for_function(
                     f"window.console_debug.xr.aimedAt().right === {i}", timeout=2_000
                 )
-            except Exception:  # playwright's TimeoutError: another hand is in the way
+            except PlaywrightTimeout:  # another hand is in the way: another direction
                 continue
             return i
     raise AssertionError(f"the right controller's ray met none of the hands {ids} first")
@@ -117,6 +118,7 @@ def _press(page: Any, button: int) -> None:
 
 
 def _release(page: Any, button: int) -> None:
+    """Let the right controller's button go, and wait until the page's frame has seen it."""
     page.evaluate(f"{RIGHT}.updateButtonValue('{BUTTON_ID[button]}', 0)")
     page.wait_for_function(f"!{RIGHT}.inputSource.gamepad.buttons[{button}].pressed")
 

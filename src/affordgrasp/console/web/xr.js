@@ -3,8 +3,8 @@
 // two controllers whose rays pick hands. The trigger on a hand chooses it (as a click does);
 // A or X clears the hands (the Clear button), B or Y aborts (the Abort button): the xr-standard
 // mapping of Meta's Touch controllers, buttons 4 and 5. The left controller carries the status
-// (xr_panel.js). With `xr=emulate` in the page's URL,
-// Meta's emulator IWER stands in for a headset (an operator without one, and the page's tests).
+// (xr_panel.js). With `xr=emulate` in the page's URL, Meta's emulator IWER stands in for a
+// headset (for an operator without one, and for the page's tests).
 import * as THREE from 'three';
 import { statusPanel } from './xr_panel.js';
 
@@ -67,27 +67,26 @@ async function emulatorIfAsked(log) {
  * VR for the page. `page` gives what it shares: renderer, scene, camera, controls (the
  * OrbitControls, whose camera is put back after a session), world (the robot-frame group),
  * hands (the group of offered hands and pulls; each one's userData has its id and its pick
- * box, which takes the clicks and the rays), and the operator's
- * commands choose(id), clear() and abort(), and log(cls, text). Returns `update()`, to call
- * in the animation loop before rendering (it polls the controllers' buttons), and `debug`, for
- * the page's tests.
+ * box, which takes the clicks and the rays), and the operator's commands choose(id), clear()
+ * and abort(), and log(cls, text). Returns `update()`, to call in the animation loop before
+ * rendering (it polls the controllers' buttons), and `debug`, for the page's tests.
  */
 export function installXR(page) {
   const { renderer, scene, camera, controls, world, hands } = page;
   renderer.xr.enabled = true;
+  const button = document.getElementById('xr');
+  const raycaster = new THREE.Raycaster();
+  const panel = statusPanel();
   // For the page's tests: the emulated device (with xr=emulate), whether immersive-vr is
   // supported once known, which hand each controller's ray is on (by handedness), and what the
-  // left controller's status panel shows (panelText, null when it is on no controller).
+  // left controller's status panel shows (null when it is on no controller).
   const debug = {
     xrDevice: null,
     supported: null,
     aimedAt: () => Object.fromEntries(controllers.filter((c) => c.userData.source)
       .map((c) => [c.userData.source.handedness, c.userData.hovered])),
+    panelText: () => (panel.mesh.parent ? panel.text() : null),
   };
-  const button = document.getElementById('xr');
-  const raycaster = new THREE.Raycaster();
-  const panel = statusPanel();
-  debug.panelText = () => (panel.mesh.parent ? panel.text() : null);
 
   /** The hand (or pull) the controller's ray meets first (its pick box), and how far, or null.
    * Only those shown: the manual mode hides the hands, as a click cannot reach them there. */
