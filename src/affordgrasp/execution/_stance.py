@@ -141,6 +141,9 @@ class BaseFrameRobot:
     def arm_joint_positions(self, arm: Arm) -> NDArray[np.float64]:
         return self._robot.arm_joint_positions(arm)
 
+    def joint_positions(self) -> dict[str, float]:
+        return self._robot.joint_positions()
+
     def set_arm_targets(self, arm: Arm, q: NDArray[np.float64]) -> None:
         self._robot.set_arm_targets(arm, q)
 

@@ -87,6 +87,12 @@ class Robot(Protocol):
         """(8,) measured joint positions of ``arm``, rad, shoulder to wrist."""
         ...
 
+    def joint_positions(self) -> dict[str, float]:
+        """Measured positions of every body joint (``BODY_JOINTS``) by its URDF name: the
+        torso's height (m), the head's pan and tilt and both arms' joints (rad). The
+        platform's planar pose is ``base_pose``; the hands' closure ``hand_closure``."""
+        ...
+
     def set_arm_targets(self, arm: Arm, q: NDArray[np.float64]) -> None:
         """(8,) joint position targets of ``arm``, rad."""
         ...

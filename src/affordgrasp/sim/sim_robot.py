@@ -22,7 +22,7 @@ from PIL import Image
 
 from affordgrasp.errors import InputError
 from affordgrasp.geometry import SE3
-from affordgrasp.robot import ARMS, Arm, CameraFrame
+from affordgrasp.robot import ARMS, BODY_JOINTS, Arm, CameraFrame
 from affordgrasp.sim import robot as armar
 from affordgrasp.sim.camera import DepthNoise, RGBDCamera
 from affordgrasp.sim.cell import ROBOT_PREFIX, Cell
@@ -141,6 +141,9 @@ class SimRobot:
         )
         self._encoders = np.zeros(len(names))
         self._sample_encoders()
+        # joint_positions(): the body joints' encoders, by the URDF's names.
+        ours = {urdf: our for our, urdf in armar.URDF_JOINT_NAMES.items()}
+        self._body_index = np.array([names.index(ours[j]) for j in BODY_JOINTS], dtype=np.int64)
 
     def __repr__(self) -> str:
         return f"SimRobot(t={self.time():.3f} s, control_dt={self.control_dt} s)"
@@ -231,6 +234,12 @@ class SimRobot:
         """(8,) measured joint positions of ``arm``, rad, shoulder to wrist."""
         out: NDArray[np.float64] = self.data.qpos[self._qadr[_check(arm)]].copy()
         return out
+
+    def joint_positions(self) -> dict[str, float]:
+        """Every body joint's encoder (torso m, head and arms rad) by its URDF name
+        (``affordgrasp.robot.BODY_JOINTS``), at the last encoder sample."""
+        values = self._encoders[self._body_index]
+        return {name: float(v) for name, v in zip(BODY_JOINTS, values, strict=True)}
 
     def arm_joint_targets(self, arm: Arm) -> NDArray[np.float64]:
         """(8,) joint position targets currently commanded to ``arm``, rad."""

@@ -17,6 +17,7 @@ from affordgrasp.sim.robot._armar6 import (
     HEAD_CAMERA_PITCH_DEG,
     HEAD_CAMERA_POS_HOME,
     T_WRIST_FLANGE,
+    URDF_JOINT_NAMES,
     JointServo,
     armar6_spec,
 )
@@ -107,6 +108,7 @@ __all__ = [
     "SIDES",
     "TORSO_JOINT",
     "T_WRIST_FLANGE",
+    "URDF_JOINT_NAMES",
     "ArmarLayout",
     "BaseLimits",
     "BaseRamp",

@@ -12,6 +12,8 @@ from numpy.typing import NDArray
 
 from affordgrasp.geometry import SE3, quaternion_from_matrix
 from affordgrasp.io import CameraIntrinsics
+from affordgrasp.robot import _joints as urdf_names
+from affordgrasp.robot._joints import HEAD_PAN_RANGE, HEAD_TILT_RANGE
 from affordgrasp.sim.robot._errors import RobotModelError
 from affordgrasp.sim.robot._hands import (
     ROBOT_CONAFFINITY,
@@ -31,10 +33,6 @@ from affordgrasp.sim.robot._physics import (
 )
 from affordgrasp.sim.robot._platform import add_platform_joints, tune_platform_drive
 from affordgrasp.sim.robot._urdf import cleaned_urdf
-
-# The URDF's arm r0 is the left arm (it hangs at +y, the robot's left), r1 the right arm.
-_URDF_SIDE = {"left": "r0", "right": "r1"}
-_URDF_ARM_LINKS = ("t12", "t23", "t34", "t45", "t56", "t67", "t78", "t8")
 
 # Head RGB-D camera: 640 x 480 with the team's intrinsics (fy = 432.97 px, 58.0° vertical).
 HEAD_CAMERA_INTRINSICS = CameraIntrinsics(
@@ -82,8 +80,6 @@ ARM_SERVOS: tuple[JointServo, ...] = (
 )
 TORSO_SERVO = JointServo(kp=40000.0, damping=200.0, armature=5.0, effort=2000.0)
 HEAD_SERVO = JointServo(kp=100.0, damping=0.5, armature=0.02, effort=20.0)
-HEAD_PAN_RANGE = (-1.2, 1.2)  # rad, + turns left
-HEAD_TILT_RANGE = (-0.5, 0.9)  # rad, + looks down
 
 _VISUAL_GROUP = 2
 _COLLISION_GROUP = 3
@@ -147,10 +143,20 @@ _BODY_NAMES: dict[str, str] = {
     "middle_neck": "neck_middle",
     "upper_neck": "head",
 }
-for _side, _r in _URDF_SIDE.items():
+for _side, _r in urdf_names.URDF_ARM_SUFFIX.items():
     _BODY_NAMES[f"arm_cla_{_r}"] = f"{_side}_arm_base"
-    for _key, _link in zip(ARM_JOINT_KEYS, _URDF_ARM_LINKS, strict=True):
+    for _key, _link in zip(ARM_JOINT_KEYS, urdf_names.URDF_ARM_LINKS, strict=True):
         _BODY_NAMES[f"arm_{_link}_{_r}"] = f"{_side}_arm_{_key}"
+
+# Our joint name -> the URDF's (``Robot.joint_positions`` reports by the URDF's names; the
+# head's joints, which the URDF welds, are named in its manner).
+URDF_JOINT_NAMES: dict[str, str] = {
+    LAYOUT.torso_joint: urdf_names.TORSO_JOINT,
+    **dict(zip(LAYOUT.head_joints, urdf_names.HEAD_JOINTS, strict=True)),
+}
+for _side in SIDES:
+    _ours, _theirs = LAYOUT.arm_joints(_side), urdf_names.urdf_arm_joints(_side)
+    URDF_JOINT_NAMES.update(zip(_ours, _theirs, strict=True))
 
 # Head body frame at zero head joints, robot frame, torso up: x = robot y, y = up, z = forward.
 _R_ROBOT_HEAD0 = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
