@@ -2,7 +2,7 @@
 soon the robot moves after a choice.
 
 The console (``ConsoleServer``, the simulated cell behind it, the clouds cropped to the cell's
-boxes as ``affordgrasp console --sim`` does) serves on a free loopback port. One websocket
+boxes and the robot's joint states watched as ``affordgrasp console --sim`` does) serves on a free loopback port. One websocket
 client is the operator: at each offer that awaits a decision it chooses the first green
 affordance, else the first offered pull, else it stops; the episode runs until the loop ends
 it. The script reports the bytes the client received (text and binary), the episode's duration
@@ -232,6 +232,7 @@ def run(
                     operator=factory,
                     objects=list(objects),
                     config=EpisodeConfig(n_objects=n_objects, object_set=object_set),
+                    on_robot=operator.watch,
                 )
             )
         except BaseException as e:  # reported by the main thread

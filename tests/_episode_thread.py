@@ -9,10 +9,15 @@ from typing import Any
 
 
 def episode_on_thread(
-    operator: Callable[[Any, int], Any], bar: str, *, mode: str = "semi-autonomous"
+    operator: Callable[[Any, int], Any],
+    bar: str,
+    *,
+    mode: str = "semi-autonomous",
+    on_robot: Callable[[Any], None] | None = None,
 ) -> tuple[threading.Thread, list[Any]]:
     """Start one episode (seed 3, the bar alone in the box) with the operator the factory
-    ``operator(cell, seed)`` gives; the list gets its result, or what it raised."""
+    ``operator(cell, seed)`` gives (``on_robot`` is handed the robot, as ``run_episode``
+    does); the list gets its result, or what it raised."""
     from affordgrasp.experiments import EpisodeConfig, run_episode
 
     out: list[Any] = []
@@ -26,6 +31,7 @@ def episode_on_thread(
                     objects=[bar],
                     operator=operator,
                     config=EpisodeConfig(n_objects=1),
+                    on_robot=on_robot,
                 )
             )
         except BaseException as e:  # the test reports it

@@ -122,7 +122,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _episode(args: argparse.Namespace, operator: object, server: object) -> None:
     """One episode in the simulated cell with the console as its operator; the clouds sent
-    are cropped to the cell's two boxes."""
+    are cropped to the cell's two boxes, and the robot's joint states are watched for the
+    page's model of it."""
     from affordgrasp.commands.extract import write_json_atomic
     from affordgrasp.console import ConsoleOperator, ConsoleServer, CropRegion
     from affordgrasp.experiments import EpisodeConfig, run_episode
@@ -140,6 +141,7 @@ def _episode(args: argparse.Namespace, operator: object, server: object) -> None
         operator=factory,
         objects=args.objects,
         config=EpisodeConfig(n_objects=args.n_objects, object_set=args.object_set),
+        on_robot=operator.watch,
     )
     summary = (
         f"cleared {result.objects_cleared}/{result.objects_total} objects with "

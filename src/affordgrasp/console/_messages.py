@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 from affordgrasp.errors import InputError
 
-PROTOCOL = 1  # bumped whenever a message changes shape
+PROTOCOL = 2  # bumped whenever a message changes shape (2: the robot message)
 
 ModeName = Literal["manual", "semi-autonomous", "autonomous"]
 Vec3 = tuple[float, float, float]
@@ -215,8 +215,28 @@ class CloudMessage(_Message):
     encoding: Literal["int16-mm-xyz+uint8-rgb"] = "int16-mm-xyz+uint8-rgb"
 
 
+class RobotMessage(_Message):
+    """The robot's measured state, as its encoders and odometry give it (``Robot``): the
+    platform's pose in the odometry (robot) frame, ``base`` = (x, y, yaw) in m, m, rad; each
+    body joint's position by the URDF's joint name (``affordgrasp.robot.BODY_JOINTS``: the
+    torso in m, the head and arms in rad), for the view's model of the robot
+    (``/robot/armar6.urdf``); robot time ``t``, s. Sent when something moved by more than
+    about a millimetre or milliradian, at most about ten times a second."""
+
+    type: Literal["robot"] = "robot"
+    t: float
+    base: Vec3
+    joints: dict[str, float]
+
+
 ServerMessage = Annotated[
-    HelloMessage | OfferMessage | StateMessage | LogMessage | RefusedMessage | CloudMessage,
+    HelloMessage
+    | OfferMessage
+    | StateMessage
+    | LogMessage
+    | RefusedMessage
+    | CloudMessage
+    | RobotMessage,
     Field(discriminator="type"),
 ]
 

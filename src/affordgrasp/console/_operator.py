@@ -7,6 +7,11 @@ abort message sets; ``notify`` publishes each log event. The server's websocket 
 the pages' commands to :meth:`ConsoleOperator.submit`, which never blocks: it either passes the
 command to the loop or refuses it with why.
 
+A robot given to :meth:`ConsoleOperator.watch` is sampled on the loop's thread
+(``_robot_state``) whenever the loop calls the operator, and after each control tick of a
+robot that calls back then (the simulated one): its joints and platform pose reach the pages'
+model of it as ``RobotMessage``.
+
 Exactly one decision is taken per question the loop asks. Whoever answers first decides; a
 second page's choice, line or clear, while that decision is carried out or an execution runs,
 is refused, so the robot never moves twice for one question.
@@ -40,6 +45,7 @@ from affordgrasp.console._messages import (
     StateMessage,
     StopMessage,
 )
+from affordgrasp.console._robot_state import RobotStateSampler, TickingRobot
 from affordgrasp.loop import (
     Choose,
     Clear,
@@ -51,6 +57,7 @@ from affordgrasp.loop import (
     Stop,
     SwitchMode,
 )
+from affordgrasp.robot import Robot
 
 # Where a message goes: a client's name, or None for every client.
 Sink = Callable[[ServerMessage, str | None], None]
@@ -155,6 +162,8 @@ class ConsoleOperator:
         self._closed = False
         self._clients = 0
         self._log: deque[LogEntry] = deque(maxlen=log_size)
+        self._robot: RobotStateSampler | None = None
+        self._unwatch: Callable[[], None] | None = None
 
     def __repr__(self) -> str:
         return f"ConsoleOperator(mode={self._mode!r}, phase={self._phase!r})"
@@ -173,10 +182,12 @@ class ConsoleOperator:
             self._publish_state()
 
     def snapshot(self) -> list[ServerMessage]:
-        """What a page that (re)connects is sent: hello, the state, the current offer, the
-        log so far."""
+        """What a page that (re)connects is sent: hello, the state, the robot's latest
+        state, the current offer, the log so far."""
         with self._cv:
             out: list[ServerMessage] = [HelloMessage(), self._state()]
+            if self._robot is not None and self._robot.latest is not None:
+                out.append(self._robot.latest)
             if self._offer_message is not None:
                 out.append(self._offer_message)
             out.append(LogMessage(entries=list(self._log)))
@@ -224,9 +235,34 @@ class ConsoleOperator:
                 return None
             return self._decide(message, client)
 
+    # --- the robot loop's side: the robot's state ----------------------------------------
+
+    def watch(self, robot: Robot, *, interval_s: float = 0.1, tolerance: float = 1e-3) -> None:
+        """Sample ``robot``'s state for the pages from now on (see ``RobotStateSampler`` for
+        ``interval_s`` and ``tolerance``): at every call of the loop and, for a robot that
+        calls back after each control tick, then too. Call it on the loop's thread."""
+        if self._unwatch is not None:
+            self._unwatch()
+            self._unwatch = None
+        self._robot = RobotStateSampler(robot, interval_s=interval_s, tolerance=tolerance)
+        if isinstance(robot, TickingRobot):
+            self._unwatch = robot.add_tick_callback(lambda _: self.tick())
+        self.tick(force=True)
+
+    def tick(self, *, force: bool = False) -> None:
+        """Sample the watched robot (if any) and send its state if it moved; on the loop's
+        thread. Readings are at most ``interval_s`` apart unless ``force``d."""
+        if self._robot is None:
+            return
+        message = self._robot.sample(force=force)
+        if message is not None:
+            with self._cv:
+                self._sink(message, None)
+
     # --- the robot loop's side: the Operator protocol -------------------------------------
 
     def decide(self, offer: Offer) -> Decision:
+        self.tick(force=True)  # the pose the robot waits in
         with self._cv:
             if self._closed:
                 return Stop(SHUT_DOWN)
@@ -249,6 +285,7 @@ class ConsoleOperator:
             return decision
 
     def interrupt(self, offer: Offer) -> SwitchMode | Stop | None:
+        self.tick(force=True)
         with self._cv:
             if self._closed:
                 return Stop(SHUT_DOWN)
@@ -258,10 +295,12 @@ class ConsoleOperator:
             return control
 
     def should_abort(self) -> bool:
+        self.tick()  # polled every control tick of an execution
         with self._cv:
             return self._abort or self._closed
 
     def notify(self, event: LoopEvent) -> None:
+        self.tick(force=True)
         with self._cv:
             self._mode = event.mode
             if event.kind == "phase":  # not kept in the log: the state says it

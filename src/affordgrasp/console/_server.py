@@ -1,7 +1,9 @@
 """The console's web server: a Starlette app on uvicorn, run on a thread beside the robot loop.
 
-Routes: ``/ws`` (the websocket: commands in, offers, state, log and clouds out), ``/schema.json``
-(every message's JSON schema), ``/image/{look}.png`` (the current look's camera image), ``/``
+Routes: ``/ws`` (the websocket: commands in, offers, state, log, clouds and the robot's joint
+states out), ``/schema.json`` (every message's JSON schema), ``/image/{look}.png`` (the current
+look's camera image), ``/robot/armar6.urdf`` and ``/robot/mesh/NAME`` (the robot's model for
+the view, made from the ``armar`` package at run time: ``_robot_model``), ``/``
 (the page: ``console/web/index.html``, the token written into it), ``/page/NAME.js`` (the
 page's own modules) and ``/vendor/PACKAGE/...`` (the npm packages' modules the page uses, from
 ``web/node_modules``, which ``make install`` fills with ``npm ci``; ``_modules.SERVED`` says
@@ -55,6 +57,7 @@ from affordgrasp.console._modules import (
     vendor_path,
 )
 from affordgrasp.console._operator import ConsoleOperator
+from affordgrasp.console._robot_model import MESH_PATH, URDF_PATH, ViewModelError, view_model
 from affordgrasp.console._stream import CloudStream, CropRegion
 from affordgrasp.errors import InputError
 
@@ -186,6 +189,8 @@ class ConsoleServer:
                     Route("/vendor/{path:path}", self._vendor),
                     Route("/schema.json", self._schema),
                     Route("/image/{look:int}.png", self._image_png),
+                    Route(URDF_PATH, self._robot_urdf),
+                    Route(MESH_PATH + "{name}", self._robot_mesh),
                     WebSocketRoute("/ws", self._ws),
                 ],
                 lifespan=self._lifespan,
@@ -335,6 +340,28 @@ class ConsoleServer:
             offer.frame.rgb.save(buffer, format="PNG")
             self._image = (look, buffer.getvalue())
         return Response(self._image[1], media_type="image/png")
+
+    async def _robot_urdf(self, request: Request) -> Response:
+        """The view's URDF of ARMAR-6 (``_robot_model``); 503 saying why when the ``armar``
+        package is missing."""
+        try:
+            model = view_model()
+        except ViewModelError as e:
+            return PlainTextResponse(str(e), 503)
+        return Response(model.urdf, media_type="application/xml")
+
+    async def _robot_mesh(self, request: Request) -> Response:
+        """A mesh the view's URDF names, from the installed package; any other name is 404."""
+        name = str(request.path_params["name"])
+        try:
+            path = view_model().mesh_file(name)
+        except ViewModelError as e:
+            return PlainTextResponse(str(e), 503)
+        if path is None:
+            return PlainTextResponse(f"no such mesh of the robot's model: {name}", 404)
+        kind = "model/stl" if path.suffix.lower() == ".stl" else "model/obj"
+        headers = {"Cache-Control": "private, max-age=3600"}  # the package's files do not change
+        return FileResponse(path, media_type=kind, headers=headers)
 
     async def _ws(self, websocket: WebSocket) -> None:
         await websocket.accept()

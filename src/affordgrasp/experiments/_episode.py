@@ -41,6 +41,7 @@ from affordgrasp.loop import (
 )
 from affordgrasp.perception import Segmentation
 from affordgrasp.pipeline import PipelineConfig
+from affordgrasp.robot import Robot
 
 __all__ = ["MAX_IDLE_LOOKS", "MODES", "EpisodeConfig", "Look", "OperatorFactory", "run_episode"]
 
@@ -176,6 +177,7 @@ def run_episode(
     on_look: Callable[[Look], None] | None = None,
     on_start: Callable[[object], None] | None = None,
     on_pull: Callable[[dict[str, object]], None] | None = None,
+    on_robot: Callable[[Robot], None] | None = None,
 ) -> EpisodeResult:
     """Run one episode: build and settle a seeded scene, then drive the robot loop (look,
     decide, act) and judge each execution until the box is empty or a cancel rule fires.
@@ -191,6 +193,8 @@ def run_episode(
         on_look: Called with what the robot saw before each decision.
         on_start: Called with the settled cell before the first look (pictures, recorders).
         on_pull: Called with each pull's record.
+        on_robot: Called with the robot once it is built, before the first look, on the
+            episode's thread (the console watches its joint states: ``ConsoleOperator.watch``).
     """
     from affordgrasp.execution import ArmKinematics
     from affordgrasp.selection import get_policy
@@ -221,6 +225,8 @@ def run_episode(
     # The colour image for whoever watches the looks or draws on them: the robot decides
     # from depth.
     robot = SimRobot(cell, camera_noise_seed=seed, colour=on_look is not None or callable(operator))
+    if on_robot is not None:
+        on_robot(robot)
     kinematics = ArmKinematics({"source": cell.source_box, "target": cell.target_box})
     loop = RobotLoop(
         robot,
