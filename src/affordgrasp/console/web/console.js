@@ -1,8 +1,10 @@
-// The operator console's page: the robot's point cloud and the offered grasps in a three.js view,
-// the operator's commands over the websocket (/ws). Messages are those of console/_messages.py
-// (their JSON schema is /schema.json); poses are in the robot frame (z up), metres, wxyz.
+// The operator console's page: the robot's point cloud, the robot itself (robot.js) and the
+// offered grasps in a three.js view, the operator's commands over the websocket (/ws). Messages
+// are those of console/_messages.py (their JSON schema is /schema.json); poses are in the robot
+// frame (z up), metres, wxyz.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { RobotView } from './robot.js';
 
 const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
 const BACKGROUND = 0x16181d;
@@ -27,7 +29,8 @@ const scene = new THREE.Scene();
 const world = new THREE.Group();
 scene.add(world);
 const camera = new THREE.PerspectiveCamera(50, 1, 0.01, 50);
-camera.position.set(-0.6, 0, 1.9); // behind and over the robot's head, looking ahead and down
+// Behind the robot's right shoulder and above it, looking ahead and down past its head.
+camera.position.set(-1.0, -1.7, 2.4);
 const controls = new OrbitControls(camera, renderer.domElement);
 controls.target.set(0.8, 0, 0.8);
 controls.update();
@@ -46,6 +49,8 @@ cloud.frustumCulled = false;
 world.add(cloud);
 const hands = new THREE.Group();
 world.add(hands);
+const robot = new RobotView(TOKEN); // ARMAR-6 in its measured pose
+world.add(robot.group);
 let framed = false; // the view is pointed at the first cloud once; the operator moves it after
 
 function resize() {
@@ -80,7 +85,7 @@ function showCloud(announced, buffer) {
     framed = true;
     const c = g.boundingSphere.center;
     controls.target.copy(c);
-    camera.position.set(c.x - 1.1, c.y - 0.35, c.z + 0.9);
+    camera.position.set(c.x - 1.0, c.y - 1.2, c.z + 1.2); // past the robot's head
     controls.update();
   }
 }
@@ -206,6 +211,7 @@ function receive(m) {
       break;
     case 'refused': logLine('refused', `refused${m.of ? ` ${m.of}` : ''}: ${m.reason}`); break;
     case 'cloud': pendingCloud = m; break;
+    case 'robot': robot.show(m); break;
     default: logLine('refused', `unknown message ${m.type}`);
   }
 }
@@ -242,7 +248,7 @@ $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
 window.console_debug = {
-  scene, world, camera, renderer, cloud, hands, pickAt,
+  scene, world, camera, renderer, cloud, hands, robot, pickAt,
   hands_shown: () => hands.children.map((h) => h.userData.affordance),
   /** The client pixel (x, y) of hand `id`'s grasp centre, or null when it is not shown. */
   screenOf(id) {
