@@ -2,19 +2,20 @@
 soon the robot moves after a choice.
 
 The console (``ConsoleServer``, the simulated cell behind it, the clouds cropped to the cell's
-boxes and the robot's joint states watched as ``affordgrasp console --sim`` does) serves on a free loopback port. One websocket
-client is the operator: at each offer that awaits a decision it chooses the first green
-affordance, else the first offered pull, else it stops; the episode runs until the loop ends
-it. The script reports the bytes the client received (text and binary), the episode's duration
-and the bytes per second, against the issue's target of under 200 kB/s (kB = 1000 B). Beside
-them, measured in the same run, the reference: the cloud bytes the console sent before it
-cropped and compared occupancy (each new look's whole view, sent whenever its bytes' hash
-changed), with the same other messages.
+boxes and the robot's joint states watched as ``affordgrasp console --sim`` does) serves on a
+free loopback port. One websocket client is the operator: at each offer that awaits a decision
+it chooses the first green affordance, else the first offered pull, else it stops; the episode
+runs until the loop ends it. The script reports the bytes the client received (text and
+binary), the episode's duration and the bytes per second, against the issue's target of under
+200 kB/s (kB = 1000 B). Beside them, measured in the same run, the reference: the cloud bytes
+the console sent before it cropped and compared occupancy (each new look's whole view, sent
+whenever its bytes' hash changed), with the same other messages.
 
 Latency is the client's time from sending a ``choose`` to receiving the state message whose
 execution phase is ``pre_pose``: the executor's first phase, entered when the execution starts,
 in which the arm's first joint targets are planned and streamed towards the pre-pose. It is the
-first sign of motion the link carries (the joint targets themselves are not sent). The grasp's
+first sign of motion the link carries (the joint targets are not sent; the measured joints
+follow in ``robot`` messages, counted apart as "robot"). The grasp's
 planning runs inside that phase, so the arm's first joint target comes later by the planning
 time; the script measures that too, in the same process and on the same clock (the simulated
 robot's ``set_arm_targets`` is watched, nothing in the loop changes): "first command".
@@ -80,6 +81,8 @@ class Figures:
     binary_bytes: int = 0
     cloud_bytes: int = 0  # the binary clouds and their announcements
     clouds: int = 0
+    robot_bytes: int = 0  # the robot's joint states (``RobotMessage``)
+    robot_messages: int = 0
     duration_s: float = 0.0
     latencies_s: list[float] = field(default_factory=list)
     first_command_s: list[float] = field(default_factory=list)
@@ -118,6 +121,8 @@ class Figures:
             "total_bytes": self.total_bytes,
             "cloud_bytes": self.cloud_bytes,
             "clouds": self.clouds,
+            "robot_bytes": self.robot_bytes,
+            "robot_messages": self.robot_messages,
             "looks": self.reference.looks,
             "duration_s": self.duration_s,
             "bytes_per_s": self.bytes_per_s,
@@ -194,6 +199,7 @@ def run(
         CloudMessage,
         OfferMessage,
         RefusedMessage,
+        RobotMessage,
         StateMessage,
     )
     from affordgrasp.execution import Phase
@@ -275,6 +281,9 @@ def run(
                     figures.cloud_bytes += size
                     figures.clouds += 1
                     expect_cloud = True
+                elif isinstance(m, RobotMessage):
+                    figures.robot_bytes += size
+                    figures.robot_messages += 1
                 elif isinstance(m, OfferMessage) and m.awaiting:
                     answer = _choice(m)
                     now = time.perf_counter()
@@ -319,6 +328,8 @@ def report(f: Figures, *, seed: int, n_objects: int, object_set: str, voxel: flo
         f"{f.binary_bytes:,d} B ({f.clouds} clouds for {f.reference.looks} looks)",
         f"rate         {kb:10.1f} kB/s to the client: {verdict} the target of "
         f"{TARGET_BPS / 1000:.0f} kB/s",
+        f"robot        {f.robot_bytes:>12,d} B in {f.robot_messages} joint-state messages: "
+        f"{f.robot_bytes / f.duration_s / 1000:.1f} kB/s",
         f"reference    {f.reference_bytes:>12,d} B ({f.reference.clouds} whole-view clouds, "
         f"hash-compared): {ref_kb:.1f} kB/s, {ref_verdict} the target; this run sends "
         f"{f.total_bytes / f.reference_bytes:.3f} of it",

@@ -8,6 +8,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
+import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -30,6 +31,7 @@ from affordgrasp.console._messages import (
     LogMessage,
     OfferMessage,
     RefusedMessage,
+    RobotMessage,
     ServerMessage,
     StateMessage,
 )
@@ -37,7 +39,7 @@ from affordgrasp.errors import InputError
 from affordgrasp.geometry import SE3, BoxSpec
 from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
 from affordgrasp.loop import Choose, Decision, Offer, Stop
-from affordgrasp.robot import CameraFrame
+from affordgrasp.robot import BODY_JOINTS, CameraFrame, drive_to
 
 TOKEN = "test-token-not-secret"
 _direct = urllib.request.build_opener(urllib.request.ProxyHandler({}))  # no proxy for loopback
@@ -207,6 +209,107 @@ def test_a_malformed_message_is_refused_by_name_and_the_link_stays_usable(
     c.close()
 
 
+# --- the robot's model and its joint states -------------------------------------------------
+
+
+def test_the_robots_urdf_names_meshes_that_are_served_and_nothing_else(
+    server: ConsoleServer,
+) -> None:
+    """The view's URDF (made from the installed armar package) has every body joint; each mesh
+    it names resolves, relative to it, to a file served with the token, byte for byte the
+    package's collision mesh (small: the view is for thin links); without the token everything
+    is 401, and a file the URDF does not name (a visual mesh, a path outside) is 404."""
+    from urllib.parse import urljoin
+
+    from affordgrasp.console._robot_model import URDF_PATH, view_model
+
+    status, body = _get(server, f"{URDF_PATH}?token={TOKEN}")
+    assert status == 200
+    root = ET.fromstring(body)
+    joints = {j.attrib["name"]: j.attrib["type"] for j in root.iter("joint")}
+    assert set(BODY_JOINTS) <= set(joints)
+    assert all(joints[j] != "fixed" for j in BODY_JOINTS)
+    names = [m.attrib["filename"] for m in root.iter("mesh")]
+    assert len(set(names)) == 16 and not root.findall(".//collision")
+    total = 0
+    for name in sorted(set(names)):
+        url = urljoin(URDF_PATH, name)
+        assert url.startswith("/robot/mesh/"), name
+        status, data = _get(server, f"{url}?token={TOKEN}")
+        assert status == 200, url
+        path = view_model().mesh_file(url.rsplit("/", 1)[1])
+        assert path is not None and path.parent.name == "collision"
+        assert data == path.read_bytes()
+        total += len(data)
+        assert _get(server, url)[0] == 401
+    assert total < 400_000, total
+    assert _get(server, URDF_PATH)[0] == 401
+    for bad in ("platform.obj", "torso.png", "..%2Farmar6.urdf", "nothing.stl"):
+        assert _get(server, f"/robot/mesh/{bad}?token={TOKEN}")[0] == 404, bad
+
+
+@pytest.mark.sim
+def test_the_robot_message_carries_the_encoders_and_only_when_something_moved(
+    server: ConsoleServer,
+) -> None:
+    """A watched simulated robot: its first message holds the simulator's joint positions by
+    their URDF names and the platform at the origin; an arm motion and a platform drive
+    (``drive_to``, which never calls the operator) reach the page at most about ten times a
+    second, ending where the robot rests; a robot at rest is not resent however often it is
+    sampled; a page that connects then is given the latest state."""
+    from affordgrasp.sim.cell import ROBOT_PREFIX, CellConfig, build_scene
+    from affordgrasp.sim.robot import URDF_JOINT_NAMES
+    from affordgrasp.sim.sim_robot import SimRobot
+
+    cell, _ = build_scene(
+        [], seed=np.random.default_rng(0), config=CellConfig(robot=True, mobile_base=True)
+    )
+    robot = SimRobot(cell)
+    c = Client(server)
+    c.until(lambda m: m.type == "hello")
+    server.operator.watch(robot)
+    first = c.until(lambda m: isinstance(m, RobotMessage))
+    assert list(first.joints) == list(BODY_JOINTS) and first.base == (0.0, 0.0, 0.0)
+    for ours, urdf in URDF_JOINT_NAMES.items():
+        qpos = cell.data.qpos[cell.model.joint(ROBOT_PREFIX + ours).qposadr[0]]
+        assert first.joints[urdf] == pytest.approx(qpos, abs=2e-4), urdf
+
+    # In real time from here, as a real robot moves: the link's rate is per wall-clock second.
+    t0, wall = robot.time(), time.monotonic()
+    robot.add_tick_callback(
+        lambda r: time.sleep(max(0.0, r.time() - t0 - (time.monotonic() - wall)))
+    )
+    target = robot.arm_joint_positions("right") + np.array([0.3, 0, 0, 0, -0.3, 0, 0, 0])
+    robot.set_arm_targets("right", target)
+    assert drive_to(robot, -0.2, 0.1, 0.3, timeout_s=10.0)  # back, away from the table
+    robot.wait(1.0)
+    server.operator.tick(force=True)
+    wall = time.monotonic() - wall
+    moving: list[RobotMessage] = []
+    while True:
+        try:
+            m = c.until(lambda m: isinstance(m, RobotMessage), timeout_s=1)
+        except AssertionError:
+            break
+        moving.append(m)
+    assert 5 <= len(moving) <= 10 * wall + 5, (len(moving), wall)
+    last = moving[-1]
+    assert last.base == pytest.approx((-0.2, 0.1, 0.3), abs=2e-3)
+    right = [last.joints[j] for j in URDF_JOINT_NAMES.values() if j.endswith("_r1")]
+    assert right == pytest.approx(list(target), abs=5e-3)
+    assert len({m.base for m in moving}) > 3, "the drive is seen on its way"
+
+    for _ in range(3):  # at rest: sampled, not resent
+        robot.wait(0.2)
+        server.operator.tick(force=True)
+    with pytest.raises(AssertionError, match="no such message"):
+        c.until(lambda m: isinstance(m, RobotMessage), timeout_s=0.5)
+    late = Client(server)
+    assert late.until(lambda m: isinstance(m, RobotMessage)) == server.operator.snapshot()[2]
+    late.close()
+    c.close()
+
+
 # --- the operator, with an offer made of real types -----------------------------------------
 
 
@@ -296,8 +399,8 @@ def test_a_cloud_is_quantised_to_millimetres_and_sent_only_when_changed() -> Non
 def _episode(
     op: ConsoleOperator, bar: str, mode: str = "semi-autonomous"
 ) -> tuple[threading.Thread, list[Any]]:
-    """One episode with the bar, the console its operator, on a thread."""
-    return episode_on_thread(lambda cell, seed: op, bar, mode=mode)
+    """One episode with the bar, the console its operator (watching the robot), on a thread."""
+    return episode_on_thread(lambda cell, seed: op, bar, mode=mode, on_robot=op.watch)
 
 
 def _stop_when_asked(c: Client, episode: threading.Thread, timeout_s: float = 240) -> None:

@@ -117,16 +117,82 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
 # --- with the simulated cell ----------------------------------------------------------------
 
 
+@pytest.mark.sim
+def test_the_canvas_draws_the_robot_where_its_encoders_put_it(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """ARMAR-6 (its URDF and meshes, fetched with the token) shows on the canvas, its pixels
+    counted with and without it; its hands are where the robot's own kinematics put its TCPs,
+    within a centimetre, before and after the right arm moves and the platform drives and
+    turns; the arm moves on the screen."""
+    import numpy as np
+
+    from affordgrasp.robot import ARMS, drive_to
+    from affordgrasp.sim.cell import CellConfig, build_scene
+    from affordgrasp.sim.sim_robot import SimRobot
+
+    cell, _ = build_scene(
+        [], seed=np.random.default_rng(0), config=CellConfig(robot=True, mobile_base=True)
+    )
+    robot = SimRobot(cell)
+    server.operator.watch(robot)
+    page = _open(browser, server)
+    page.wait_for_function(
+        "window.console_debug.robot.loaded && window.console_debug.robot.latest !== null",
+        timeout=30_000,
+    )
+    assert page.evaluate("window.console_debug.robot.error") is None
+    wrist = {"right": "arm_t8_r1", "left": "arm_t8_r0"}  # the URDF's last link of each arm
+
+    def tcp_offset(arm: str) -> list[float]:
+        """The TCP in the last wrist link's frame (the simulated hand's, a fixed offset)."""
+        d, layout = cell.data, robot.layout
+        body = d.body(layout.arm_bodies(arm)[-1])
+        R = body.xmat.reshape(3, 3)
+        return [float(v) for v in R.T @ (d.site(layout.tcp_site(arm)).xpos - body.xpos)]
+
+    def hands_where_the_kinematics_say() -> None:
+        for arm in ARMS:
+            drawn = page.evaluate(
+                f"window.console_debug.robot.pointOf('{wrist[arm]}', {tcp_offset(arm)})"
+            )
+            assert np.linalg.norm(np.subtract(drawn, robot.tcp_pose(arm).translation)) < 0.01
+
+    hands_where_the_kinematics_say()
+    shown = page.evaluate(COUNT_DRAWN)
+    page.evaluate("window.console_debug.robot.group.visible = false")
+    hidden = page.evaluate(COUNT_DRAWN)
+    page.evaluate("window.console_debug.robot.group.visible = true")
+    assert shown - hidden > 20_000, (shown, hidden)
+    before = page.evaluate(f"window.console_debug.robotScreenOf('{wrist['right']}')")
+
+    robot.set_arm_targets(
+        "right", robot.arm_joint_positions("right") + np.array([0.4, 0, 0, 0, -0.4, 0, 0, 0])
+    )
+    assert drive_to(robot, -0.2, 0.1, 0.3, timeout_s=10.0)
+    robot.wait(1.0)
+    server.operator.tick(force=True)
+    page.wait_for_function(
+        f"window.console_debug.robot.latest.t >= {round(robot.time(), 3) - 1e-6}", timeout=10_000
+    )
+    hands_where_the_kinematics_say()
+    after = page.evaluate(f"window.console_debug.robotScreenOf('{wrist['right']}')")
+    assert np.hypot(after["x"] - before["x"], after["y"] - before["y"]) > 30, (before, after)
+    assert page.errors == []
+    page.close()
+
+
 def _episode(s: ConsoleServer, bar: str) -> tuple[threading.Thread, list[Any]]:
     """One semi-autonomous episode with the bar, the console its operator, on a thread; the
-    clouds cropped to the cell's boxes as ``affordgrasp console --sim`` does."""
+    clouds cropped to the cell's boxes and the robot watched as ``affordgrasp console --sim``
+    does."""
     from affordgrasp.console import CropRegion
 
     def factory(cell: Any, seed: int) -> ConsoleOperator:
         s.crop_to(CropRegion((cell.source_box, cell.target_box)))
         return s.operator
 
-    return episode_on_thread(factory, bar)
+    return episode_on_thread(factory, bar, on_robot=s.operator.watch)
 
 
 def _end(page: Any, episode: threading.Thread, timeout_s: float = 240) -> None:

@@ -246,6 +246,13 @@ $('stop').onclick = () => send({ type: 'stop' });
 $('abort').onclick = () => send({ type: 'abort' });
 $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 
+/** The client pixel (x, y) a scene point projects to. */
+function clientPixel(p) {
+  p.project(camera);
+  const r = renderer.domElement.getBoundingClientRect();
+  return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
+}
+
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
 window.console_debug = {
   scene, world, camera, renderer, cloud, hands, robot, pickAt,
@@ -256,9 +263,12 @@ window.console_debug = {
     if (!h) return null;
     const p = new THREE.Vector3();
     h.userData.pick.getWorldPosition(p);
-    p.project(camera);
-    const r = renderer.domElement.getBoundingClientRect();
-    return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
+    return clientPixel(p);
+  },
+  /** The client pixel (x, y) of the robot's link `link` (its URDF name), or null. */
+  robotScreenOf(link) {
+    const at = robot.pointOf(link);
+    return at && clientPixel(world.localToWorld(new THREE.Vector3(...at)));
   },
   render: () => renderer.render(scene, camera),
   link: () => ws,
