@@ -122,9 +122,9 @@ def test_the_canvas_draws_the_robot_where_its_encoders_put_it(
     browser: Any, server: ConsoleServer
 ) -> None:
     """ARMAR-6 (its URDF and meshes, fetched with the token) shows on the canvas, its pixels
-    counted with and without it; its hands are where the robot's own kinematics put its TCPs,
-    within a centimetre, before and after the right arm moves and the platform drives and
-    turns; the arm moves on the screen."""
+    counted with and without it; its hands and head camera are where the robot's own kinematics
+    put its TCPs and camera, within a centimetre, before and after the right arm, the torso and
+    the head move and the platform drives and turns; the arm moves on the screen."""
     import numpy as np
 
     from affordgrasp.robot import ARMS, drive_to
@@ -151,12 +151,21 @@ def test_the_canvas_draws_the_robot_where_its_encoders_put_it(
         R = body.xmat.reshape(3, 3)
         return [float(v) for v in R.T @ (d.site(layout.tcp_site(arm)).xpos - body.xpos)]
 
+    def camera_offset() -> list[float]:
+        """The head camera in the head link's frame (the URDF's upper_neck)."""
+        d, layout = cell.data, robot.layout
+        head = d.body(layout.prefix + "head")
+        R = head.xmat.reshape(3, 3)
+        return [float(v) for v in R.T @ (d.cam(layout.head_camera).xpos - head.xpos)]
+
     def hands_where_the_kinematics_say() -> None:
+        """The drawn TCPs and head camera are where the robot's kinematic model has them."""
+        debug = "window.console_debug.robot"
         for arm in ARMS:
-            drawn = page.evaluate(
-                f"window.console_debug.robot.pointOf('{wrist[arm]}', {tcp_offset(arm)})"
-            )
+            drawn = page.evaluate(f"{debug}.pointOf('{wrist[arm]}', {tcp_offset(arm)})")
             assert np.linalg.norm(np.subtract(drawn, robot.tcp_pose(arm).translation)) < 0.01
+        drawn = page.evaluate(f"{debug}.pointOf('upper_neck', {camera_offset()})")
+        assert np.linalg.norm(np.subtract(drawn, robot.camera_pose().translation)) < 0.01
 
     hands_where_the_kinematics_say()
     shown = page.evaluate(COUNT_DRAWN)
@@ -169,6 +178,9 @@ def test_the_canvas_draws_the_robot_where_its_encoders_put_it(
     robot.set_arm_targets(
         "right", robot.arm_joint_positions("right") + np.array([0.4, 0, 0, 0, -0.4, 0, 0, 0])
     )
+    # The torso and head, which the loop never moves: straight to their servos.
+    for joint, value in (("torso", -0.1), ("head_pan", 0.4), ("head_tilt", 0.5)):
+        cell.data.ctrl[cell.model.actuator(robot.layout.prefix + joint).id] = value
     assert drive_to(robot, -0.2, 0.1, 0.3, timeout_s=10.0)
     robot.wait(1.0)
     server.operator.tick(force=True)
