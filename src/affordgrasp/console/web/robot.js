@@ -7,7 +7,8 @@ import URDFLoader from 'urdf-loader';
 import { OBJLoader } from 'three/addons/loaders/OBJLoader.js';
 import { STLLoader } from 'three/addons/loaders/STLLoader.js';
 
-export const ROBOT_COLOUR = 0x8b95a5; // neutral slate: not the cloud's colours, nor a hand's
+export const ROBOT_COLOUR = 0x7c6f9b; // a muted violet-grey: not the cloud's colours, nor a hand's
+const ROBOT_OPACITY = 0.75; // the cloud behind an arm stays in sight
 const URDF_URL = '/robot/armar6.urdf';
 
 /** ARMAR-6 drawn in the robot (odometry) frame: add `group` to it, call `show(m)` with each
@@ -23,7 +24,9 @@ export class RobotView {
     this.loaded = false;
     this.error = null;
     this.latest = null; // the last message shown (or to show once loaded)
-    this.material = new THREE.MeshLambertMaterial({ color: ROBOT_COLOUR });
+    this.material = new THREE.MeshLambertMaterial({
+      color: ROBOT_COLOUR, transparent: true, opacity: ROBOT_OPACITY,
+    });
     const manager = new THREE.LoadingManager();
     // A module's fetches drop the page's query: the token goes onto every URL.
     manager.setURLModifier((url) => `${url}${url.includes('?') ? '&' : '?'}token=${token}`);
