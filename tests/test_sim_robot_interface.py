@@ -10,7 +10,8 @@ pytest.importorskip("armar")
 
 from affordgrasp.errors import InputError
 from affordgrasp.execution import ArmKinematics
-from affordgrasp.robot import CameraFrame, Robot
+from affordgrasp.geometry import SE3
+from affordgrasp.robot import BODY_JOINTS, CameraFrame, Robot, urdf_arm_joints
 from affordgrasp.sim import robot as armar
 from affordgrasp.sim.cell import ROBOT_PREFIX, Cell, CellConfig
 from affordgrasp.sim.sim_robot import SimRobot
@@ -41,6 +42,30 @@ def test_sim_robot_is_a_robot_and_needs_the_robot_in_the_cell(robot: SimRobot) -
         SimRobot(Cell([]))
     with pytest.raises(InputError, match="multiple"):
         SimRobot(robot.cell, control_dt=0.003)
+
+
+def test_joint_positions_are_the_body_joints_encoders_by_their_urdf_names(
+    robot: SimRobot,
+) -> None:
+    """joint_positions gives the torso, the head and both arms by the URDF's joint names: each
+    arm's as arm_joint_positions reads them once the encoders are sampled, the torso and head
+    as the simulator's joints; the platform's view of the robot passes them through."""
+    from affordgrasp.execution._stance import BaseFrameRobot
+
+    for arm in robot.arms:
+        robot.set_arm_targets(arm, robot.arm_joint_positions(arm) + 0.1)
+    robot.wait(1.0)
+    q = robot.joint_positions()
+    assert list(q) == list(BODY_JOINTS)
+    for arm in robot.arms:
+        np.testing.assert_allclose(
+            [q[j] for j in urdf_arm_joints(arm)], robot.arm_joint_positions(arm), atol=1e-3
+        )
+    d, m = robot.data, robot.model
+    for ours, urdf in (("torso", "torso_joint"), ("head_pan", "head_pan_joint")):
+        assert q[urdf] == pytest.approx(d.qpos[m.joint(ROBOT_PREFIX + ours).qposadr[0]], abs=1e-4)
+    at = BaseFrameRobot(robot, SE3.identity())
+    assert isinstance(at, Robot) and at.joint_positions() == q
 
 
 def test_wait_advances_whole_ticks_and_runs_tick_callbacks(robot: SimRobot) -> None:
