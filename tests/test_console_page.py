@@ -117,83 +117,6 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
 # --- with the simulated cell ----------------------------------------------------------------
 
 
-@pytest.mark.sim
-def test_the_canvas_draws_the_robot_where_its_encoders_put_it(
-    browser: Any, server: ConsoleServer
-) -> None:
-    """ARMAR-6 (its URDF and meshes, fetched with the token) shows on the canvas, its pixels
-    counted with and without it; its hands and head camera are where the robot's own kinematics
-    put its TCPs and camera, within a centimetre, before and after the right arm, the torso and
-    the head move and the platform drives and turns; the arm moves on the screen."""
-    import numpy as np
-
-    from affordgrasp.robot import ARMS, drive_to
-    from affordgrasp.sim.cell import CellConfig, build_scene
-    from affordgrasp.sim.sim_robot import SimRobot
-
-    cell, _ = build_scene(
-        [], seed=np.random.default_rng(0), config=CellConfig(robot=True, mobile_base=True)
-    )
-    robot = SimRobot(cell)
-    server.operator.watch(robot)
-    page = _open(browser, server)
-    page.wait_for_function(
-        "window.console_debug.robot.loaded && window.console_debug.robot.latest !== null",
-        timeout=30_000,
-    )
-    assert page.evaluate("window.console_debug.robot.error") is None
-    wrist = {"right": "arm_t8_r1", "left": "arm_t8_r0"}  # the URDF's last link of each arm
-
-    def tcp_offset(arm: str) -> list[float]:
-        """The TCP in the last wrist link's frame (the simulated hand's, a fixed offset)."""
-        d, layout = cell.data, robot.layout
-        body = d.body(layout.arm_bodies(arm)[-1])
-        R = body.xmat.reshape(3, 3)
-        return [float(v) for v in R.T @ (d.site(layout.tcp_site(arm)).xpos - body.xpos)]
-
-    def camera_offset() -> list[float]:
-        """The head camera in the head link's frame (the URDF's upper_neck)."""
-        d, layout = cell.data, robot.layout
-        head = d.body(layout.prefix + "head")
-        R = head.xmat.reshape(3, 3)
-        return [float(v) for v in R.T @ (d.cam(layout.head_camera).xpos - head.xpos)]
-
-    def hands_where_the_kinematics_say() -> None:
-        """The drawn TCPs and head camera are where the robot's kinematic model has them."""
-        debug = "window.console_debug.robot"
-        for arm in ARMS:
-            drawn = page.evaluate(f"{debug}.pointOf('{wrist[arm]}', {tcp_offset(arm)})")
-            assert np.linalg.norm(np.subtract(drawn, robot.tcp_pose(arm).translation)) < 0.01
-        drawn = page.evaluate(f"{debug}.pointOf('upper_neck', {camera_offset()})")
-        assert np.linalg.norm(np.subtract(drawn, robot.camera_pose().translation)) < 0.01
-
-    hands_where_the_kinematics_say()
-    shown = page.evaluate(COUNT_DRAWN)
-    page.evaluate("window.console_debug.robot.group.visible = false")
-    hidden = page.evaluate(COUNT_DRAWN)
-    page.evaluate("window.console_debug.robot.group.visible = true")
-    assert shown - hidden > 20_000, (shown, hidden)
-    before = page.evaluate(f"window.console_debug.robotScreenOf('{wrist['right']}')")
-
-    robot.set_arm_targets(
-        "right", robot.arm_joint_positions("right") + np.array([0.4, 0, 0, 0, -0.4, 0, 0, 0])
-    )
-    # The torso and head, which the loop never moves: straight to their servos.
-    for joint, value in (("torso", -0.1), ("head_pan", 0.4), ("head_tilt", 0.5)):
-        cell.data.ctrl[cell.model.actuator(robot.layout.prefix + joint).id] = value
-    assert drive_to(robot, -0.2, 0.1, 0.3, timeout_s=10.0)
-    robot.wait(1.0)
-    server.operator.tick(force=True)
-    page.wait_for_function(
-        f"window.console_debug.robot.latest.t >= {round(robot.time(), 3) - 1e-6}", timeout=10_000
-    )
-    hands_where_the_kinematics_say()
-    after = page.evaluate(f"window.console_debug.robotScreenOf('{wrist['right']}')")
-    assert np.hypot(after["x"] - before["x"], after["y"] - before["y"]) > 30, (before, after)
-    assert page.errors == []
-    page.close()
-
-
 def _episode(s: ConsoleServer, bar: str) -> tuple[threading.Thread, list[Any]]:
     """One semi-autonomous episode with the bar, the console its operator, on a thread; the
     clouds cropped to the cell's boxes and the robot watched as ``affordgrasp console --sim``
@@ -305,5 +228,82 @@ def test_the_abort_button_stops_a_running_grasp(
     (result,) = out
     assert not isinstance(result, BaseException), result
     assert [g.success for g in result.grasps] == [False]
+    assert page.errors == []
+    page.close()
+
+
+@pytest.mark.sim
+def test_the_canvas_draws_the_robot_where_its_encoders_put_it(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """ARMAR-6 (its URDF and meshes, fetched with the token) shows on the canvas, its pixels
+    counted with and without it; its hands and head camera are where the robot's own kinematics
+    put its TCPs and camera, within a centimetre, before and after the right arm, the torso and
+    the head move and the platform drives and turns; the arm moves on the screen."""
+    import numpy as np
+
+    from affordgrasp.robot import ARMS, drive_to
+    from affordgrasp.sim.cell import CellConfig, build_scene
+    from affordgrasp.sim.sim_robot import SimRobot
+
+    cell, _ = build_scene(
+        [], seed=np.random.default_rng(0), config=CellConfig(robot=True, mobile_base=True)
+    )
+    robot = SimRobot(cell)
+    server.operator.watch(robot)
+    page = _open(browser, server)
+    page.wait_for_function(
+        "window.console_debug.robot.loaded && window.console_debug.robot.latest !== null",
+        timeout=30_000,
+    )
+    assert page.evaluate("window.console_debug.robot.error") is None
+    wrist = {"right": "arm_t8_r1", "left": "arm_t8_r0"}  # the URDF's last link of each arm
+
+    def tcp_offset(arm: str) -> list[float]:
+        """The TCP in the last wrist link's frame (the simulated hand's, a fixed offset)."""
+        d, layout = cell.data, robot.layout
+        body = d.body(layout.arm_bodies(arm)[-1])
+        R = body.xmat.reshape(3, 3)
+        return [float(v) for v in R.T @ (d.site(layout.tcp_site(arm)).xpos - body.xpos)]
+
+    def camera_offset() -> list[float]:
+        """The head camera in the head link's frame (the URDF's upper_neck)."""
+        d, layout = cell.data, robot.layout
+        head = d.body(layout.prefix + "head")
+        R = head.xmat.reshape(3, 3)
+        return [float(v) for v in R.T @ (d.cam(layout.head_camera).xpos - head.xpos)]
+
+    def hands_where_the_kinematics_say() -> None:
+        """The drawn TCPs and head camera are where the robot's kinematic model has them."""
+        debug = "window.console_debug.robot"
+        for arm in ARMS:
+            drawn = page.evaluate(f"{debug}.pointOf('{wrist[arm]}', {tcp_offset(arm)})")
+            assert np.linalg.norm(np.subtract(drawn, robot.tcp_pose(arm).translation)) < 0.01
+        drawn = page.evaluate(f"{debug}.pointOf('upper_neck', {camera_offset()})")
+        assert np.linalg.norm(np.subtract(drawn, robot.camera_pose().translation)) < 0.01
+
+    hands_where_the_kinematics_say()
+    shown = page.evaluate(COUNT_DRAWN)
+    page.evaluate("window.console_debug.robot.group.visible = false")
+    hidden = page.evaluate(COUNT_DRAWN)
+    page.evaluate("window.console_debug.robot.group.visible = true")
+    assert shown - hidden > 20_000, (shown, hidden)
+    before = page.evaluate(f"window.console_debug.robotScreenOf('{wrist['right']}')")
+
+    robot.set_arm_targets(
+        "right", robot.arm_joint_positions("right") + np.array([0.4, 0, 0, 0, -0.4, 0, 0, 0])
+    )
+    # The torso and head, which the loop never moves: straight to their servos.
+    for joint, value in (("torso", -0.1), ("head_pan", 0.4), ("head_tilt", 0.5)):
+        cell.data.ctrl[cell.model.actuator(robot.layout.prefix + joint).id] = value
+    assert drive_to(robot, -0.2, 0.1, 0.3, timeout_s=10.0)
+    robot.wait(1.0)
+    server.operator.tick(force=True)
+    page.wait_for_function(
+        f"window.console_debug.robot.latest.t >= {round(robot.time(), 3) - 1e-6}", timeout=10_000
+    )
+    hands_where_the_kinematics_say()
+    after = page.evaluate(f"window.console_debug.robotScreenOf('{wrist['right']}')")
+    assert np.hypot(after["x"] - before["x"], after["y"] - before["y"]) > 30, (before, after)
     assert page.errors == []
     page.close()
