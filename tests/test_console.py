@@ -102,6 +102,28 @@ class Client:
         self.ws.close()
 
 
+def test_a_client_too_far_behind_gets_what_is_current_instead_of_what_waits() -> None:
+    """More messages for a client than its queue holds: what waits is dropped, and the client
+    is sent the snapshot a reconnecting page gets (hello, state, log), then goes on."""
+    s = ConsoleServer(ConsoleOperator(), port=0, token=TOKEN, queue_size=16)
+    s.start()
+    try:
+        c = Client(s)
+        c.until(lambda m: isinstance(m, LogMessage))  # the first snapshot's last message
+        burst = [f'{{"type": "refused", "reason": "burst {i}"}}' for i in range(40)]
+        assert s._loop is not None
+        s._loop.call_soon_threadsafe(s._deliver, burst, None)  # at once, as a stalled link sees
+        c.until(lambda m: m.type == "hello", timeout_s=5)
+        c.until(lambda m: isinstance(m, LogMessage), timeout_s=5)
+        got = [m.reason for m in c.seen if isinstance(m, RefusedMessage)]
+        assert len(got) < 16 and "burst 39" not in got, got
+        c.send({"type": "abort"})  # the link still works
+        assert "nothing to abort" in c.refusal().reason
+        c.close()
+    finally:
+        s.stop()
+
+
 # --- security -----------------------------------------------------------------------------
 
 
@@ -503,6 +525,39 @@ def test_the_console_command_prints_a_url_whose_token_opens_it() -> None:
     finally:
         p.terminate()
         p.wait(timeout=10)
+
+
+def test_the_console_command_says_when_the_pages_modules_are_not_installed(
+    tmp_path: Any,
+) -> None:
+    """Started on a node_modules folder without the page's packages, the command says which
+    the page cannot load and how to install them (the page would otherwise stay blank); a
+    folder that is not there is refused before anything listens."""
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "affordgrasp.cli", "console", "--port", "0"]
+    p = subprocess.Popen(
+        [*command, "--web-modules", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert p.stdout is not None and p.stderr is not None
+        assert p.stdout.readline().startswith("console: open http://127.0.0.1:")
+        warning = p.stderr.readline()
+        assert "cannot load three" in warning and "npm ci" in warning, warning
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
+    gone = subprocess.run(
+        [*command, "--web-modules", str(tmp_path / "nowhere")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert gone.returncode != 0 and "no such folder" in gone.stderr, gone.stderr
 
 
 def _pixel(image: Any, point_robot: np.ndarray) -> list[float]:

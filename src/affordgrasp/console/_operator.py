@@ -127,13 +127,6 @@ def offer_message(offer: Offer, *, awaiting: bool) -> OfferMessage:
     )
 
 
-def _outcome(event: LoopEvent) -> str | None:
-    """An execution's or pull's outcome, the first word of the loop's account of it."""
-    if event.kind not in ("execution", "pull") or not event.detail:
-        return None
-    return event.detail.split(":")[0].split()[0]
-
-
 class ConsoleOperator:
     """The connected pages, together, as one operator of the robot loop.
 
@@ -190,7 +183,7 @@ class ConsoleOperator:
                 out.append(self._robot.latest)
             if self._offer_message is not None:
                 out.append(self._offer_message)
-            out.append(LogMessage(entries=list(self._log)))
+            out.append(LogMessage(entries=list(self._log), replay=True))
             return out
 
     def close(self) -> None:
@@ -396,7 +389,7 @@ class ConsoleOperator:
             mode=event.mode,
             detail=event.detail,
             wall=event.wall,
-            outcome=_outcome(event),
+            outcome=event.outcome,
         )
         self._log.append(entry)
         self._sink(LogMessage(entries=[entry]), None)

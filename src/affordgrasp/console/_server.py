@@ -61,7 +61,7 @@ from affordgrasp.console._robot_model import MESH_PATH, URDF_PATH, ViewModelErro
 from affordgrasp.console._stream import CloudStream, CropRegion
 from affordgrasp.errors import InputError
 
-QUEUE_SIZE = 1000  # messages waiting for one client before it is dropped (it may reconnect)
+QUEUE_SIZE = 1000  # messages waiting for one client before it starts again from a snapshot
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 # The npm modules the page loads (web/package.json), beside src/ in the source tree.
 WEB_MODULES = Path(__file__).resolve().parents[3] / "web" / "node_modules"
@@ -138,6 +138,8 @@ class ConsoleServer:
             (default: the source tree's ``web/node_modules``, which ``make install`` fills).
         allow_origins: Other origins a websocket may come from, as ``https://host[:port]``:
             a reverse proxy's that terminates TLS and serves the page under its own name.
+        queue_size: Messages waiting for one client (a slow link) beyond which what waits is
+            dropped and the client is sent what is current instead, as on reconnecting.
 
     Attributes:
         token: The token.
@@ -155,6 +157,7 @@ class ConsoleServer:
         crop: CropRegion | None = None,
         web_modules: Path | None = None,
         allow_origins: Sequence[str] = (),
+        queue_size: int = QUEUE_SIZE,
     ) -> None:
         if not 0 <= port < 65536:
             raise InputError(f"a TCP port is 0-65535, got {port}")
@@ -166,12 +169,22 @@ class ConsoleServer:
                     f"got {o!r} (e.g. https://robot.example.org, the reverse proxy's address)"
                 )
         self.allow_origins = tuple(allow_origins)
+        if queue_size < 16:
+            raise InputError(
+                f"queue_size must be at least 16 (a snapshot's messages), got {queue_size}"
+            )
+        self.queue_size = int(queue_size)
         if token is not None and not token.strip():
             raise InputError("the token must not be empty; leave it out to have one generated")
         self.operator = operator
         self.host, self.port = host, port
         self.token = token if token is not None else secrets.token_urlsafe(24)
         self.stream = CloudStream(voxel=voxel, crop=crop)
+        if web_modules is not None and not Path(web_modules).is_dir():
+            raise InputError(
+                f"no such folder for the page's npm packages: {web_modules} "
+                "(npm ci on web/package-lock.json makes it)"
+            )
         self.web_modules = Path(web_modules) if web_modules is not None else WEB_MODULES
         self._clients: dict[str, asyncio.Queue[str | bytes]] = {}
         self._names = itertools.count(1)
@@ -213,6 +226,14 @@ class ConsoleServer:
         either name) and ``allow_origins`` (a reverse proxy's, which serves the page)."""
         names = LOOPBACK[:2] if self.host in LOOPBACK else (self.host,)
         return {f"http://{n}:{self.port}" for n in names} | set(self.allow_origins)
+
+    @property
+    def modules(self) -> ModuleMap:
+        """The page's module graph (found on first use): ``missing`` lists what the page
+        imports but is not installed."""
+        if self._modules is None:
+            self._modules = ModuleMap.build(self.web_modules)
+        return self._modules
 
     def crop_to(self, crop: CropRegion | None) -> None:
         """Crop the clouds sent from now on to ``crop`` (None: the whole view); the next look's
@@ -299,9 +320,7 @@ class ConsoleServer:
     async def _index(self, request: Request) -> Response:
         """The page, with the token (percent-encoded: safe in HTML, JSON and URLs alike) in its
         import map and for its websocket."""
-        if self._modules is None:
-            self._modules = ModuleMap.build(self.web_modules)
-        imports = self._modules.import_map(self.token)
+        imports = self.modules.import_map(self.token)
         html = page_file("index.html").replace("{{importmap}}", imports)
         html = html.replace("{{token}}", quote(self.token, safe=""))
         return Response(html, media_type="text/html", headers={"Cache-Control": "no-store"})
@@ -319,7 +338,7 @@ class ConsoleServer:
         if package in SERVED and not (self.web_modules / package).is_dir():
             return PlainTextResponse(
                 f"{package} is not installed in {self.web_modules}: run make install "
-                "(npm ci --prefix web)",
+                "(npm ci --prefix web), or name the folder with --web-modules",
                 503,
             )
         path = vendor_path(self.web_modules, rel)
@@ -366,7 +385,7 @@ class ConsoleServer:
     async def _ws(self, websocket: WebSocket) -> None:
         await websocket.accept()
         name = f"client {next(self._names)}"
-        queue: asyncio.Queue[str | bytes] = asyncio.Queue(QUEUE_SIZE)
+        queue: asyncio.Queue[str | bytes] = asyncio.Queue(self.queue_size)
         self._welcome(queue)
         self._clients[name] = queue
         self.operator.set_clients(len(self._clients))

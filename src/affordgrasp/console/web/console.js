@@ -4,6 +4,7 @@
 // frame (z up), metres, wxyz.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { cameraPanel } from './manual.js';
 import { RobotView } from './robot.js';
 
 const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
@@ -131,6 +132,7 @@ const raycaster = new THREE.Raycaster();
 function pickAt(x, y) {
   const r = renderer.domElement.getBoundingClientRect();
   const ndc = new THREE.Vector2(((x - r.left) / r.width) * 2 - 1, -((y - r.top) / r.height) * 2 + 1);
+  if (!hands.visible) return null;
   raycaster.setFromCamera(ndc, camera);
   const picks = hands.children.map((h) => h.userData.pick);
   const hit = raycaster.intersectObjects(picks, false)[0];
@@ -191,6 +193,7 @@ function receive(m) {
     case 'hello': break;
     case 'offer':
       offer = m;
+      camera2d.showOffer(m);
       chosen = m.chosen;
       showHands(m.affordances);
       $('st-offer').textContent = `look ${m.look}: ${m.affordances.length} hands` +
@@ -199,21 +202,45 @@ function receive(m) {
     case 'state':
       $('st-mode').textContent = m.mode;
       $('mode').value = m.mode;
+      camera2d.setMode(m.mode);
+      hands.visible = m.mode !== 'manual'; // the manual mode's grasp is the operator's line
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
       if (m.phase === 'executing' && offer) showHands(offer.affordances, chosen);
       if (m.phase === 'finished') showHands([]);
       break;
     case 'log':
+      if (m.replay) { // the log so far, on (re)connecting: it replaces what is listed
+        $('log').replaceChildren();
+        figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
+      }
       for (const e of m.entries) {
         logLine(e.outcome ?? e.kind, `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`, e.t);
-        if (e.kind === 'execution' || e.kind === 'pull') showHands([]);
+        count(e);
+        if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands([]);
       }
+      showFigures();
       break;
     case 'refused': logLine('refused', `refused${m.of ? ` ${m.of}` : ''}: ${m.reason}`); break;
     case 'cloud': pendingCloud = m; break;
     case 'robot': robot.show(m); break;
     default: logLine('refused', `unknown message ${m.type}`);
   }
+}
+
+// The episode's figures so far, from the log: grasp executions by outcome, and pulls.
+let figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
+
+function count(e) {
+  if (e.kind === 'pull') figures.pulls++;
+  if (e.kind !== 'execution') return;
+  figures.grasps++;
+  if (e.outcome in figures) figures[e.outcome]++;
+}
+
+function showFigures() {
+  const f = figures;
+  $('figures').textContent = `${f.grasps} grasp${f.grasps === 1 ? '' : 's'}: ${f.placed} placed, ` +
+    `${f.failed} failed, ${f.aborted} aborted; ${f.pulls} pull${f.pulls === 1 ? '' : 's'}`;
 }
 
 function logLine(cls, text, t = null) {
@@ -240,6 +267,8 @@ function setLink(state) {
 setInterval(() => {
   $('st-age').textContent = lastMessage === null ? '-' : `${((performance.now() - lastMessage) / 1000).toFixed(1)} s`;
 }, 250);
+
+const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLine });
 
 $('clear').onclick = () => { showHands([]); send({ type: 'clear' }); };
 $('stop').onclick = () => send({ type: 'stop' });
@@ -271,6 +300,9 @@ window.console_debug = {
     return at && clientPixel(world.localToWorld(new THREE.Vector3(...at)));
   },
   render: () => renderer.render(scene, camera),
+  offer: () => offer,
+  figures: () => ({ ...figures }),
+  camera2d: camera2d.debug,
   link: () => ws,
 };
 
