@@ -3,11 +3,13 @@ and HTTP clients, and (marked sim) the simulated cell behind it."""
 
 from __future__ import annotations
 
+import gc
 import json
 import threading
 import time
 import urllib.error
 import urllib.request
+import weakref
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -278,7 +280,8 @@ def test_the_robot_message_carries_the_encoders_and_only_when_something_moved(
     their URDF names and the platform at the origin; an arm motion and a platform drive
     (``drive_to``, which never calls the operator) reach the page at most about ten times a
     second, ending where the robot rests; a robot at rest is not resent however often it is
-    sampled; a page that connects then is given the latest state."""
+    sampled; a page that connects then is given the latest state; the robot is not kept
+    alive by the operator."""
     from affordgrasp.sim.cell import ROBOT_PREFIX, CellConfig, build_scene
     from affordgrasp.sim.robot import URDF_JOINT_NAMES
     from affordgrasp.sim.sim_robot import SimRobot
@@ -330,6 +333,12 @@ def test_the_robot_message_carries_the_encoders_and_only_when_something_moved(
     assert late.until(lambda m: isinstance(m, RobotMessage)) == server.operator.snapshot()[2]
     late.close()
     c.close()
+    # The operator does not keep the robot alive: the loop's thread frees it (and its renderer).
+    gone = weakref.ref(robot)
+    del robot
+    gc.collect()
+    assert gone() is None
+    server.operator.tick(force=True)
 
 
 # --- the operator, with an offer made of real types -----------------------------------------

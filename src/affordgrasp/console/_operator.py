@@ -156,7 +156,6 @@ class ConsoleOperator:
         self._clients = 0
         self._log: deque[LogEntry] = deque(maxlen=log_size)
         self._robot: RobotStateSampler | None = None
-        self._unwatch: Callable[[], None] | None = None
 
     def __repr__(self) -> str:
         return f"ConsoleOperator(mode={self._mode!r}, phase={self._phase!r})"
@@ -234,12 +233,15 @@ class ConsoleOperator:
         """Sample ``robot``'s state for the pages from now on (see ``RobotStateSampler`` for
         ``interval_s`` and ``tolerance``): at every call of the loop and, for a robot that
         calls back after each control tick, then too. Call it on the loop's thread."""
-        if self._unwatch is not None:
-            self._unwatch()
-            self._unwatch = None
-        self._robot = RobotStateSampler(robot, interval_s=interval_s, tolerance=tolerance)
+        sampler = RobotStateSampler(robot, interval_s=interval_s, tolerance=tolerance)
+        self._robot = sampler  # it holds the robot weakly: the loop owns it
+
+        def after_tick(_: object) -> None:
+            if self._robot is sampler:  # not once another robot is watched
+                self.tick()
+
         if isinstance(robot, TickingRobot):
-            self._unwatch = robot.add_tick_callback(lambda _: self.tick())
+            robot.add_tick_callback(after_tick)
         self.tick(force=True)
 
     def tick(self, *, force: bool = False) -> None:

@@ -5,13 +5,16 @@
 when something moved beyond a millimetre or milliradian since the last one sent, reading
 at most every ``interval_s`` of wall time (the link's rate, whatever the simulator's speed).
 It must be called on the thread that drives the robot: a simulated robot's state is
-MuJoCo's data, which the server's thread never reads.
+MuJoCo's data, which the server's thread never reads. The robot is held weakly: whoever drives
+it owns it, and frees it on its own thread when done (a simulated robot's camera renderer
+must be freed on the thread that made its GL context).
 """
 
 from __future__ import annotations
 
 import math
 import time
+import weakref
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
@@ -35,7 +38,8 @@ class RobotStateSampler:
     """Samples ``robot``'s state into messages for the page.
 
     Args:
-        robot: The robot whose encoders and odometry are read.
+        robot: The robot whose encoders and odometry are read (held weakly: once it is gone,
+            nothing more is sampled).
         interval_s: Least wall time between two readings, s (0.1: at most 10 messages/s).
         tolerance: A joint or base coordinate must move by more than this (m or rad) since
             the last message for a new one.
@@ -57,7 +61,7 @@ class RobotStateSampler:
             raise InputError(
                 f"need interval_s >= 0 and tolerance > 0, got {interval_s} s and {tolerance}"
             )
-        self.robot = robot
+        self._robot = weakref.ref(robot)
         self.interval_s = float(interval_s)
         self.tolerance = float(tolerance)
         self._clock = clock
@@ -67,16 +71,22 @@ class RobotStateSampler:
     def __repr__(self) -> str:
         return f"RobotStateSampler(interval_s={self.interval_s}, tolerance={self.tolerance})"
 
+    @property
+    def robot(self) -> Robot | None:
+        """The robot, or None once whoever drove it let it go."""
+        return self._robot()
+
     def sample(self, *, force: bool = False) -> RobotMessage | None:
         """A new message when the robot moved since the last one, else None. Reads the robot
         only when ``interval_s`` has passed since the last reading, or when ``force``d (before
         the loop blocks: the pose it rests in must reach the page)."""
+        robot = self.robot
         now = self._clock()
-        if not force and now - self._read_at < self.interval_s:
+        if robot is None or (not force and now - self._read_at < self.interval_s):
             return None
         self._read_at = now
-        joints = self.robot.joint_positions()
-        T = self.robot.base_pose()
+        joints = robot.joint_positions()
+        T = robot.base_pose()
         R = T.rotation()
         x, y = float(T.translation[0]), float(T.translation[1])
         base = (x, y, math.atan2(float(R[1, 0]), float(R[0, 0])))
@@ -84,7 +94,7 @@ class RobotStateSampler:
         if last is not None and not self._moved(last, base, joints):
             return None
         self.latest = RobotMessage(
-            t=round(self.robot.time(), 3),
+            t=round(robot.time(), 3),
             base=(round(base[0], DECIMALS), round(base[1], DECIMALS), round(base[2], DECIMALS)),
             joints={name: round(float(v), DECIMALS) for name, v in joints.items()},
         )
