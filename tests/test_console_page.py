@@ -387,3 +387,22 @@ def test_the_canvas_draws_the_robot_where_its_encoders_put_it(
     assert np.hypot(after["x"] - before["x"], after["y"] - before["y"]) > 30, (before, after)
     assert page.errors == []
     page.close()
+
+
+def test_a_robot_model_that_cannot_load_is_said_in_the_log_without_the_token(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """When the server cannot give the robot's URDF (no armar package: 503), the page says so
+    in its log, never shows the token, draws no robot and goes on working."""
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.errors = []
+    page.on("pageerror", lambda e: page.errors.append(str(e)))
+    page.route("**/robot/armar6.urdf*", lambda route: route.fulfill(status=503, body="no armar"))
+    page.goto(f"http://127.0.0.1:{server.port}/?token={TOKEN}")
+    page.wait_for_function("window.console_debug?.robot.error", timeout=10_000)
+    log = page.inner_text("#log")
+    assert "robot's model did not load" in log and "503" in log and TOKEN not in log
+    assert page.evaluate("window.console_debug.robot.group.visible") is False
+    page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
+    assert page.errors == []
+    page.close()

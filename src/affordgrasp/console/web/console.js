@@ -50,7 +50,8 @@ cloud.frustumCulled = false;
 world.add(cloud);
 const hands = new THREE.Group();
 world.add(hands);
-const robot = new RobotView(TOKEN); // ARMAR-6 in its measured pose
+// ARMAR-6 in its measured pose; a model that cannot load (no armar package) is said in the log.
+const robot = new RobotView(TOKEN, (text) => logLine('refused', text));
 world.add(robot.group);
 let framed = false; // the view is pointed at the first cloud once; the operator moves it after
 
@@ -218,6 +219,7 @@ function receive(m) {
         count(e);
         if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands([]);
       }
+      if (m.replay && robot.error) logLine('refused', robot.error); // the page's own, kept
       showFigures();
       break;
     case 'refused': logLine('refused', `refused${m.of ? ` ${m.of}` : ''}: ${m.reason}`); break;

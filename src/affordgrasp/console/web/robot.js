@@ -16,7 +16,8 @@ const URDF_URL = '/robot/armar6.urdf';
  * `error` says why it is not. Each link is drawn in one neutral colour (the server's meshes are
  * the thin collision ones, untextured). */
 export class RobotView {
-  constructor(token) {
+  /** `token`: percent-encoded, for every fetch; `onError(text)`: told when the model fails. */
+  constructor(token, onError = () => {}) {
     this.group = new THREE.Group();
     this.group.name = 'robot';
     this.group.visible = false; // until the first robot message: no pose is better than a made-up one
@@ -31,7 +32,13 @@ export class RobotView {
     // A module's fetches drop the page's query: the token goes onto every URL.
     manager.setURLModifier((url) => `${url}${url.includes('?') ? '&' : '?'}token=${token}`);
     manager.onLoad = () => { if (this.model) this.loaded = true; };
-    manager.onError = (url) => { this.error = `could not load ${url.split('?')[0]}`; };
+    const fail = (text) => {
+      text = text.replace(/token=[^&\s'"]*/g, 'token=…'); // the log is no place for the token
+      if (this.error !== null) return; // the first failure says it
+      this.error = text;
+      onError(text);
+    };
+    manager.onError = (url) => fail(`the robot's model: could not load ${url.split('?')[0]}`);
     const loader = new URDFLoader(manager);
     loader.loadMeshCb = (path, mgr, _material, done) => this._mesh(path, mgr, done);
     loader.load(URDF_URL, (model) => {
@@ -40,7 +47,7 @@ export class RobotView {
       this.model = model;
       this.group.add(model);
       if (this.latest) this.show(this.latest);
-    }, undefined, (e) => { this.error = `the robot's model did not load: ${e}`; });
+    }, undefined, (e) => fail(`the robot's model did not load: ${e}`));
   }
 
   /** One mesh of the URDF: the server's STLs, and OBJs for the rigid hands. */
