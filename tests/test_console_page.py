@@ -128,8 +128,9 @@ def test_the_page_connects_and_reconnects_when_the_link_drops(
 
 
 def _offer_with_a_pull() -> Any:
-    """A look (real types, no robot) with one hand and one pull beside a small cloud."""
-    from affordgrasp.affordances import GraspAffordance, PullAffordance
+    """A look (real types, no robot) with an unlabelled hand, a red one and a pull beside a
+    small cloud."""
+    from affordgrasp.affordances import FeasibilityLabels, GraspAffordance, PullAffordance
     from affordgrasp.geometry import SE3, BoxSpec
     from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
     from affordgrasp.loop import Offer, PullOffer
@@ -144,11 +145,15 @@ def _offer_with_a_pull() -> Any:
     hand = GraspAffordance(
         SE3.from_rotation_and_translation(np.eye(3), [0.75, 0.08, 0.85]), 0.05, id=0
     )
+    why = FeasibilityLabels(reachable=False, collision_free=False, reason="right: no IK")
+    red = GraspAffordance(
+        SE3.from_rotation_and_translation(np.eye(3), [0.75, -0.1, 0.85]), 0.05, id=2, labels=why
+    )
     pull = PullAffordance(np.array([0.85, -0.08, 0.82]), np.array([-1.0, 0.0, 0.0]), 0.08, 0, 0.01)
     return Offer(
         0,
         "semi-autonomous",
-        (hand,),
+        (hand, red),
         None,
         frame,
         cloud,
@@ -161,7 +166,8 @@ def test_a_pull_the_robot_offers_is_drawn_and_chosen_by_a_click(
     browser: Any, server: ConsoleServer
 ) -> None:
     """The robot's offer of a pull shows as an arrow beside the hands; a click on it answers
-    the robot's question with that pull's id."""
+    the robot's question with that pull's id. Pointing at a red hand says why it is red, and
+    red hands can be hidden."""
     page = _open(browser, server)
     offer = _offer_with_a_pull()
     got: list[Any] = []
@@ -171,6 +177,16 @@ def test_a_pull_the_robot_offers_is_drawn_and_chosen_by_a_click(
         "window.console_debug.pulls_shown().length === 1", timeout=10_000, polling=100
     )
     assert "1 pull" in page.inner_text("#st-offer")
+    # Pointing at the red hand says why it is red; unticked, red hands are neither drawn nor
+    # picked.
+    red = page.evaluate("window.console_debug.screenOf(2)")
+    page.mouse.move(red["x"], red["y"])
+    page.wait_for_selector("#tip:not([hidden])", timeout=5_000)
+    assert page.inner_text("#tip") == "affordance 2 (red): right: no IK"
+    page.uncheck("#show-red")
+    assert page.evaluate(f"window.console_debug.pickAt({red['x']}, {red['y']})") is None
+    assert [a["id"] for a in page.evaluate("window.console_debug.hands_shown()")] == [0]
+    page.check("#show-red")
     at = page.evaluate("window.console_debug.screenOf(1)")
     assert page.evaluate(f"window.console_debug.pickAt({at['x']}, {at['y']})") == 1
     page.mouse.click(at["x"], at["y"])

@@ -90,7 +90,11 @@ function showCloud(announced, buffer) {
  * (approach along its z, closing along x), and an unseen box around it that takes the clicks. */
 function handOf(a) {
   const colour = a.green === true ? COLOURS.green : a.green === false ? COLOURS.red : COLOURS.unlabelled;
-  const material = new THREE.MeshLambertMaterial({ color: colour });
+  // A red hand is see-through: the objects and the green hands stay in sight behind it.
+  const red = a.green === false;
+  const material = new THREE.MeshLambertMaterial({
+    color: colour, transparent: red, opacity: red ? 0.35 : 1, depthWrite: !red,
+  });
   const hand = new THREE.Group();
   const { thick, deep, long } = FINGER;
   for (const side of [-1, 1]) {
@@ -111,8 +115,34 @@ function handOf(a) {
   const [w, x, y, z] = a.quaternion;
   hand.quaternion.set(x, y, z, w);
   hand.userData = { id: a.id, kind: 'hand', affordance: a, pick };
-  hand.visible = mode !== 'manual'; // the manual mode's grasp is the operator's line
+  hand.visible = handVisible(hand);
   return hand;
+}
+
+/** Whether a hand is shown: none in the manual mode (its grasp is the operator's line), red
+ * ones only when asked for. Pulls always. */
+function handVisible(h) {
+  if (h.userData.kind !== 'hand') return true;
+  return mode !== 'manual' && (h.userData.affordance.green !== false || $('show-red').checked);
+}
+
+function refreshVisibility() {
+  for (const h of hands.children) h.visible = handVisible(h);
+}
+
+/** What the operator is told of the hand or pull with id `id`, pointing at it. */
+function describe(id) {
+  const h = hands.children.find((c) => c.userData.id === id);
+  if (!h) return '';
+  if (h.userData.kind === 'pull') {
+    const p = h.userData.pull;
+    return `pull ${p.id}: the ${p.arm} arm's ${p.tool} drags it ${(100 * p.distance).toFixed(0)} cm`;
+  }
+  const a = h.userData.affordance;
+  const wide = `${(100 * a.width).toFixed(1)} cm wide`;
+  if (a.green === true) return `affordance ${a.id}: ${a.arm} arm, ${wide}`;
+  if (a.green === false) return `affordance ${a.id} (red): ${a.reason}`;
+  return `affordance ${a.id}: ${wide}, not labelled`;
 }
 
 /** A pull the robot offers (beyond the paper): a pad where the open hand presses on the
@@ -163,6 +193,18 @@ function pickAt(x, y) {
 
 let down = null;
 renderer.domElement.addEventListener('pointerdown', (e) => { down = [e.clientX, e.clientY]; });
+// Pointing at a hand or pull says what it is (a red one: why it is red).
+renderer.domElement.addEventListener('pointermove', (e) => {
+  const tip = $('tip');
+  const id = down ? null : pickAt(e.clientX, e.clientY);
+  tip.hidden = id === null;
+  if (id === null) return;
+  const r = view.getBoundingClientRect();
+  tip.textContent = describe(id);
+  tip.style.left = `${e.clientX - r.left + 14}px`;
+  tip.style.top = `${e.clientY - r.top + 14}px`;
+});
+renderer.domElement.addEventListener('pointerleave', () => { $('tip').hidden = true; });
 renderer.domElement.addEventListener('pointerup', (e) => {
   if (!down) return;
   const moved = Math.hypot(e.clientX - down[0], e.clientY - down[1]);
@@ -234,7 +276,7 @@ function receive(m) {
       $('mode').value = m.mode;
       camera2d.setMode(m.mode);
       mode = m.mode;
-      for (const h of hands.children) if (h.userData.kind === 'hand') h.visible = mode !== 'manual';
+      refreshVisibility();
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
       $('st-pending').textContent = m.pending ? `${m.pending} at the next decision` : '';
       if (m.phase === 'executing' && offer) showHands(offer, chosen);
@@ -246,7 +288,10 @@ function receive(m) {
         figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
       }
       for (const e of m.entries) {
-        logLine(e.outcome ?? e.kind, `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`, e.t);
+        const head = `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}`;
+        // "look 3: ..." says its kind already; "execution placed: ..." would not.
+        const text = e.detail.startsWith(`${e.kind} `) ? e.detail : `${head}: ${e.detail}`;
+        logLine(e.outcome ?? e.kind, text, e.t);
         count(e);
         if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands(null);
       }
@@ -319,6 +364,7 @@ const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLi
 $('clear').onclick = () => { showHands(null); send({ type: 'clear' }); };
 $('stop').onclick = () => send({ type: 'stop' });
 $('abort').onclick = () => send({ type: 'abort' });
+$('show-red').onchange = refreshVisibility;
 $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
