@@ -9,7 +9,7 @@ import { RobotView } from './robot.js';
 
 const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
 const BACKGROUND = 0x16181d;
-const COLOURS = { green: 0x22c55e, red: 0xef4444, unlabelled: 0xfacc15 };
+const COLOURS = { green: 0x22c55e, red: 0xef4444, unlabelled: 0xfacc15, pull: 0xf97316 };
 const FINGER = { thick: 0.012, deep: 0.02, long: 0.05 }; // m: a simple parallel hand
 const CLICK_SLOP_PX = 5; // a pointer that moved more than this dragged the view, did not click
 
@@ -96,7 +96,11 @@ function showCloud(announced, buffer) {
  * (approach along its z, closing along x), and an unseen box around it that takes the clicks. */
 function handOf(a) {
   const colour = a.green === true ? COLOURS.green : a.green === false ? COLOURS.red : COLOURS.unlabelled;
-  const material = new THREE.MeshLambertMaterial({ color: colour });
+  // A red hand is see-through: the objects and the green hands stay in sight behind it.
+  const red = a.green === false;
+  const material = new THREE.MeshLambertMaterial({
+    color: colour, transparent: red, opacity: red ? 0.35 : 1, depthWrite: !red,
+  });
   const hand = new THREE.Group();
   const { thick, deep, long } = FINGER;
   for (const side of [-1, 1]) {
@@ -116,16 +120,70 @@ function handOf(a) {
   hand.position.set(...a.position);
   const [w, x, y, z] = a.quaternion;
   hand.quaternion.set(x, y, z, w);
-  hand.userData = { id: a.id, affordance: a, pick };
+  hand.userData = { id: a.id, kind: 'hand', affordance: a, pick };
+  hand.visible = handVisible(hand);
   return hand;
 }
 
-function showHands(affordances, keep = null) {
+/** Whether a hand is shown: none in the manual mode (its grasp is the operator's line), red
+ * ones only when asked for. Pulls always. */
+function handVisible(h) {
+  if (h.userData.kind !== 'hand') return true;
+  return mode !== 'manual' && (h.userData.affordance.green !== false || $('show-red').checked);
+}
+
+function refreshVisibility() {
+  for (const h of hands.children) h.visible = handVisible(h);
+}
+
+/** What the operator is told of the hand or pull with id `id`, pointing at it. */
+function describe(id) {
+  const h = hands.children.find((c) => c.userData.id === id);
+  if (!h) return '';
+  if (h.userData.kind === 'pull') {
+    const p = h.userData.pull;
+    return `pull ${p.id}: the ${p.arm} arm's ${p.tool} drags it ${(100 * p.distance).toFixed(0)} cm`;
+  }
+  const a = h.userData.affordance;
+  const wide = `${(100 * a.width).toFixed(1)} cm wide`;
+  if (a.green === true) return `affordance ${a.id}: ${a.arm} arm, ${wide}`;
+  if (a.green === false) return `affordance ${a.id} (red): ${a.reason}`;
+  return `affordance ${a.id}: ${wide}, not labelled`;
+}
+
+/** A pull the robot offers (beyond the paper): a pad where the open hand presses on the
+ * object, an arrow as far as it drags it, and an unseen ball around the pad for the clicks. */
+function pullOf(p) {
+  const g = new THREE.Group();
+  const from = new THREE.Vector3(...p.contact);
+  const dir = new THREE.Vector3(...p.direction).normalize();
+  g.add(new THREE.ArrowHelper(dir, from, Math.max(p.distance, 0.04), COLOURS.pull, 0.03, 0.02));
+  const pad = new THREE.Mesh(
+    new THREE.CylinderGeometry(0.025, 0.025, 0.008, 20),
+    new THREE.MeshLambertMaterial({ color: COLOURS.pull }),
+  );
+  pad.rotation.x = Math.PI / 2; // its axis up, the robot frame's z
+  pad.position.copy(from);
+  g.add(pad);
+  const pick = new THREE.Mesh(
+    new THREE.SphereGeometry(0.04, 12, 8),
+    new THREE.MeshBasicMaterial({ transparent: true, opacity: 0, depthWrite: false }),
+  );
+  pick.position.copy(from);
+  g.add(pick);
+  g.userData = { id: p.id, kind: 'pull', pull: p, pick };
+  return g;
+}
+
+/** The offer's hands and pulls (only `keep`'s, while it is executed); none for null. */
+function showHands(o, keep = null) {
   for (const h of [...hands.children]) {
     hands.remove(h);
-    h.traverse((o) => o.geometry && o.geometry.dispose());
+    h.traverse((c) => c.geometry && c.geometry.dispose());
   }
-  for (const a of affordances) if (keep === null || a.id === keep) hands.add(handOf(a));
+  if (o === null) return;
+  for (const a of o.affordances) if (keep === null || a.id === keep) hands.add(handOf(a));
+  for (const p of o.pulls) if (keep === null || p.id === keep) hands.add(pullOf(p));
 }
 
 const raycaster = new THREE.Raycaster();
@@ -133,15 +191,26 @@ const raycaster = new THREE.Raycaster();
 function pickAt(x, y) {
   const r = renderer.domElement.getBoundingClientRect();
   const ndc = new THREE.Vector2(((x - r.left) / r.width) * 2 - 1, -((y - r.top) / r.height) * 2 + 1);
-  if (!hands.visible) return null;
   raycaster.setFromCamera(ndc, camera);
-  const picks = hands.children.map((h) => h.userData.pick);
+  const picks = hands.children.filter((h) => h.visible).map((h) => h.userData.pick);
   const hit = raycaster.intersectObjects(picks, false)[0];
   return hit ? hit.object.parent.userData.id : null;
 }
 
 let down = null;
 renderer.domElement.addEventListener('pointerdown', (e) => { down = [e.clientX, e.clientY]; });
+// Pointing at a hand or pull says what it is (a red one: why it is red).
+renderer.domElement.addEventListener('pointermove', (e) => {
+  const tip = $('tip');
+  const id = down ? null : pickAt(e.clientX, e.clientY);
+  tip.hidden = id === null;
+  if (id === null) return;
+  const r = view.getBoundingClientRect();
+  tip.textContent = describe(id);
+  tip.style.left = `${e.clientX - r.left + 14}px`;
+  tip.style.top = `${e.clientY - r.top + 14}px`;
+});
+renderer.domElement.addEventListener('pointerleave', () => { $('tip').hidden = true; });
 renderer.domElement.addEventListener('pointerup', (e) => {
   if (!down) return;
   const moved = Math.hypot(e.clientX - down[0], e.clientY - down[1]);
@@ -158,8 +227,13 @@ renderer.domElement.addEventListener('pointerup', (e) => {
 
 let ws = null;
 let lastMessage = null; // performance.now() of the last message received
+// The server's clock (time.time(), s) as of a local instant: the ages shown are in its time,
+// whatever this machine's clock says.
+let serverWall = null; // [wall, performance.now()]
+const QUIET_S = 5; // the server's heartbeat comes every 2 s: a link this quiet is in trouble
 let pendingCloud = null; // the `cloud` announcement whose binary message comes next
 let offer = null;
+let mode = null;
 let chosen = null;
 let retry = 500;
 
@@ -167,7 +241,7 @@ function connect() {
   const scheme = location.protocol === 'https:' ? 'wss' : 'ws';
   ws = new WebSocket(`${scheme}://${location.host}/ws?token=${TOKEN}`);
   ws.binaryType = 'arraybuffer';
-  ws.onopen = () => { retry = 500; setLink('connected'); };
+  ws.onopen = () => { retry = 500; linkOpen = true; lastMessage = performance.now(); };
   ws.onmessage = (e) => {
     lastMessage = performance.now();
     if (e.data instanceof ArrayBuffer) {
@@ -178,7 +252,8 @@ function connect() {
     receive(JSON.parse(e.data));
   };
   ws.onclose = () => {
-    setLink('reconnecting');
+    linkOpen = false;
+    setLink('reconnecting', false);
     setTimeout(connect, retry);
     retry = Math.min(retry * 2, 5000);
   };
@@ -196,18 +271,22 @@ function receive(m) {
       offer = m;
       camera2d.showOffer(m);
       chosen = m.chosen;
-      showHands(m.affordances);
+      showHands(m);
       $('st-offer').textContent = `look ${m.look}: ${m.affordances.length} hands` +
+        (m.pulls.length ? `, ${m.pulls.length} pull${m.pulls.length === 1 ? '' : 's'}` : '') +
         (m.awaiting ? ', waiting for your choice' : '');
       break;
     case 'state':
+      serverWall = [m.link.wall, performance.now()];
       $('st-mode').textContent = m.mode;
       $('mode').value = m.mode;
       camera2d.setMode(m.mode);
-      hands.visible = m.mode !== 'manual'; // the manual mode's grasp is the operator's line
+      mode = m.mode;
+      refreshVisibility();
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
-      if (m.phase === 'executing' && offer) showHands(offer.affordances, chosen);
-      if (m.phase === 'finished') showHands([]);
+      $('st-pending').textContent = m.pending ? `${m.pending} at the next decision` : '';
+      if (m.phase === 'executing' && offer) showHands(offer, chosen);
+      if (m.phase === 'finished') showHands(null);
       break;
     case 'log':
       if (m.replay) { // the log so far, on (re)connecting: it replaces what is listed
@@ -215,9 +294,12 @@ function receive(m) {
         figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
       }
       for (const e of m.entries) {
-        logLine(e.outcome ?? e.kind, `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`, e.t);
+        const head = `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}`;
+        // "look 3: ..." says its kind already; "execution placed: ..." would not.
+        const text = e.detail.startsWith(`${e.kind} `) ? e.detail : `${head}: ${e.detail}`;
+        logLine(e.outcome ?? e.kind, text, e.t);
         count(e);
-        if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands([]);
+        if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands(null);
       }
       if (m.replay && robot.error) logLine('refused', robot.error); // the page's own, kept
       showFigures();
@@ -260,21 +342,37 @@ function logLine(cls, text, t = null) {
   log.scrollTop = log.scrollHeight;
 }
 
-function setLink(state) {
+let linkOpen = false;
+
+function setLink(text, good) {
   const el = $('st-link');
-  el.textContent = state;
-  el.className = state === 'connected' ? 'good' : 'bad';
+  el.textContent = text;
+  el.className = good ? 'good' : 'bad';
 }
 
+/** The server's clock now, s, or null before it said. */
+function serverNow() {
+  return serverWall === null ? null : serverWall[0] + (performance.now() - serverWall[1]) / 1000;
+}
+
+// The link's state, and the age of the look shown (its cloud and hands), in the server's time.
 setInterval(() => {
-  $('st-age').textContent = lastMessage === null ? '-' : `${((performance.now() - lastMessage) / 1000).toFixed(1)} s`;
+  if (linkOpen) {
+    const quiet = lastMessage === null ? 0 : (performance.now() - lastMessage) / 1000;
+    if (quiet > QUIET_S) setLink(`quiet ${quiet.toFixed(0)} s`, false);
+    else setLink('connected', true);
+  }
+  const now = serverNow();
+  $('st-age').textContent = offer === null || now === null
+    ? '-' : `look ${offer.look}, ${Math.max(0, now - offer.wall).toFixed(1)} s old`;
 }, 250);
 
 const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLine });
 
-$('clear').onclick = () => { showHands([]); send({ type: 'clear' }); };
+$('clear').onclick = () => { showHands(null); send({ type: 'clear' }); };
 $('stop').onclick = () => send({ type: 'stop' });
 $('abort').onclick = () => send({ type: 'abort' });
+$('show-red').onchange = refreshVisibility;
 $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 
 /** The client pixel (x, y) a scene point projects to. */
@@ -287,7 +385,9 @@ function clientPixel(p) {
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
 window.console_debug = {
   scene, world, camera, renderer, cloud, hands, robot, pickAt,
-  hands_shown: () => hands.children.map((h) => h.userData.affordance),
+  hands_shown: () => hands.children.filter((h) => h.userData.kind === 'hand' && h.visible)
+    .map((h) => h.userData.affordance),
+  pulls_shown: () => hands.children.filter((h) => h.userData.kind === 'pull').map((h) => h.userData.pull),
   /** The client pixel (x, y) of hand `id`'s grasp centre, or null when it is not shown. */
   screenOf(id) {
     const h = hands.children.find((c) => c.userData.id === id);
