@@ -1,7 +1,9 @@
 """The operator console: the robot loop's operator in a browser, over a websocket.
 
 ``ConsoleOperator`` is the loop's operator, ``ConsoleServer`` the web server the pages connect
-to, and ``_messages`` every message between them, defined once with its JSON schema. Needs the
+to, and ``_messages`` every message between them, defined once with its JSON schema. The page
+draws the robot from ``_robot_model``'s URDF, posed by the joint states ``_robot_state``
+samples from the ``Robot`` protocol (``ConsoleOperator.watch``). Needs the
 ``console`` extra (starlette, uvicorn, pydantic, websockets).
 """
 
