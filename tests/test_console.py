@@ -306,6 +306,8 @@ def test_the_robot_message_carries_the_encoders_and_only_when_something_moved(
     robot = SimRobot(cell)
     c = Client(server)
     c.until(lambda m: m.type == "hello")
+    with pytest.raises(InputError, match="tolerance > 0"):
+        server.operator.watch(robot, tolerance=0.0)
     server.operator.watch(robot)
     first = c.until(lambda m: isinstance(m, RobotMessage))
     assert list(first.joints) == list(BODY_JOINTS) and first.base == (0.0, 0.0, 0.0)

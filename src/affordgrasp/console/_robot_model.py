@@ -29,7 +29,7 @@ from __future__ import annotations
 import functools
 import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
@@ -58,7 +58,7 @@ class ViewModel:
         meshes: Mesh name (as ``/robot/mesh/NAME`` serves it) -> the package's file.
     """
 
-    urdf: str
+    urdf: str = field(repr=False)
     meshes: MappingProxyType[str, Path]
 
     def mesh_file(self, name: str) -> Path | None:
