@@ -288,9 +288,10 @@ function receive(m) {
         figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
       }
       for (const e of m.entries) {
-        const head = `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}`;
-        // "look 3: ..." says its kind already; "execution placed: ..." would not.
-        const text = e.detail.startsWith(`${e.kind} `) ? e.detail : `${head}: ${e.detail}`;
+        // Each says its kind and outcome once: "look 3: ...", "execution failed: why".
+        const text = e.detail.startsWith(`${e.kind} `) ? e.detail
+          : e.outcome && e.detail.startsWith(e.outcome) ? `${e.kind} ${e.detail}`
+            : `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`;
         logLine(e.outcome ?? e.kind, text, e.t);
         count(e);
         if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands(null);
