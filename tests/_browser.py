@@ -63,19 +63,20 @@ def episode(
     s: ConsoleServer, bar: str, mode: str = "semi-autonomous"
 ) -> tuple[threading.Thread, list[Any]]:
     """One episode with the bar, the console its operator, on a thread; the clouds cropped to
-    the cell's boxes as ``affordgrasp console --sim`` does."""
+    the cell's boxes and the robot watched as ``affordgrasp console --sim`` does."""
     from affordgrasp.console import CropRegion
 
     def factory(cell: Any, seed: int) -> ConsoleOperator:
         s.crop_to(CropRegion((cell.source_box, cell.target_box)))
         return s.operator
 
-    return episode_on_thread(factory, bar, mode=mode)
+    return episode_on_thread(factory, bar, mode=mode, on_robot=s.operator.watch)
 
 
 def offer_with_a_pull() -> Any:
-    """A look (real types, no robot) with one hand and one pull beside a small cloud."""
-    from affordgrasp.affordances import GraspAffordance, PullAffordance
+    """A look (real types, no robot) with an unlabelled hand, a red one and a pull beside a
+    small cloud."""
+    from affordgrasp.affordances import FeasibilityLabels, GraspAffordance, PullAffordance
     from affordgrasp.geometry import SE3, BoxSpec
     from affordgrasp.io import CameraIntrinsics, PointCloud, SceneSpec
     from affordgrasp.loop import Offer, PullOffer
@@ -90,11 +91,15 @@ def offer_with_a_pull() -> Any:
     hand = GraspAffordance(
         SE3.from_rotation_and_translation(np.eye(3), [0.75, 0.08, 0.85]), 0.05, id=0
     )
+    why = FeasibilityLabels(reachable=False, collision_free=False, reason="right: no IK")
+    red = GraspAffordance(
+        SE3.from_rotation_and_translation(np.eye(3), [0.75, -0.1, 0.85]), 0.05, id=2, labels=why
+    )
     pull = PullAffordance(np.array([0.85, -0.08, 0.82]), np.array([-1.0, 0.0, 0.0]), 0.08, 0, 0.01)
     return Offer(
         0,
         "semi-autonomous",
-        (hand,),
+        (hand, red),
         None,
         frame,
         cloud,

@@ -77,7 +77,8 @@ def test_a_pull_the_robot_offers_is_drawn_and_chosen_by_a_click(
     browser: Any, server: ConsoleServer
 ) -> None:
     """The robot's offer of a pull shows as an arrow beside the hands; a click on it answers
-    the robot's question with that pull's id."""
+    the robot's question with that pull's id. Pointing at a red hand says why it is red, and
+    red hands can be hidden."""
     page = open_page(browser, server)
     offer = offer_with_a_pull()
     got: list[Any] = []
@@ -87,6 +88,16 @@ def test_a_pull_the_robot_offers_is_drawn_and_chosen_by_a_click(
         "window.console_debug.pulls_shown().length === 1", timeout=10_000, polling=100
     )
     assert "1 pull" in page.inner_text("#st-offer")
+    # Pointing at the red hand says why it is red; unticked, red hands are neither drawn nor
+    # picked.
+    red = page.evaluate("window.console_debug.screenOf(2)")
+    page.mouse.move(red["x"], red["y"])
+    page.wait_for_selector("#tip:not([hidden])", timeout=5_000)
+    assert page.inner_text("#tip") == "affordance 2 (red): right: no IK"
+    page.uncheck("#show-red")
+    assert page.evaluate(f"window.console_debug.pickAt({red['x']}, {red['y']})") is None
+    assert [a["id"] for a in page.evaluate("window.console_debug.hands_shown()")] == [0]
+    page.check("#show-red")
     at = page.evaluate("window.console_debug.screenOf(1)")
     assert page.evaluate(f"window.console_debug.pickAt({at['x']}, {at['y']})") == 1
     page.mouse.click(at["x"], at["y"])
@@ -239,5 +250,99 @@ def test_a_line_drawn_on_the_camera_image_in_manual_mode_executes_a_grasp(
     assert result.grasp_executions == 1
     assert result.grasps[0].by == "line" and result.grasps[0].mode == "manual"
     assert result.grasps[0].success == ("placed" in text)
+
+
+@pytest.mark.sim
+def test_the_canvas_draws_the_robot_where_its_encoders_put_it(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """ARMAR-6 (its URDF and meshes, fetched with the token) shows on the canvas, its pixels
+    counted with and without it; its hands and head camera are where the robot's own kinematics
+    put its TCPs and camera, within a centimetre, before and after the right arm, the torso and
+    the head move and the platform drives and turns; the arm moves on the screen."""
+    import numpy as np
+
+    from affordgrasp.robot import ARMS, drive_to
+    from affordgrasp.sim.cell import CellConfig, build_scene
+    from affordgrasp.sim.sim_robot import SimRobot
+
+    cell, _ = build_scene(
+        [], seed=np.random.default_rng(0), config=CellConfig(robot=True, mobile_base=True)
+    )
+    robot = SimRobot(cell)
+    server.operator.watch(robot)
+    page = open_page(browser, server)
+    page.wait_for_function(
+        "window.console_debug.robot.loaded && window.console_debug.robot.latest !== null",
+        timeout=30_000,
+    )
+    assert page.evaluate("window.console_debug.robot.error") is None
+    wrist = {"right": "arm_t8_r1", "left": "arm_t8_r0"}  # the URDF's last link of each arm
+
+    def tcp_offset(arm: str) -> list[float]:
+        """The TCP in the last wrist link's frame (the simulated hand's, a fixed offset)."""
+        d, layout = cell.data, robot.layout
+        body = d.body(layout.arm_bodies(arm)[-1])
+        R = body.xmat.reshape(3, 3)
+        return [float(v) for v in R.T @ (d.site(layout.tcp_site(arm)).xpos - body.xpos)]
+
+    def camera_offset() -> list[float]:
+        """The head camera in the head link's frame (the URDF's upper_neck)."""
+        d, layout = cell.data, robot.layout
+        head = d.body(layout.prefix + "head")
+        R = head.xmat.reshape(3, 3)
+        return [float(v) for v in R.T @ (d.cam(layout.head_camera).xpos - head.xpos)]
+
+    def hands_where_the_kinematics_say() -> None:
+        """The drawn TCPs and head camera are where the robot's kinematic model has them."""
+        debug = "window.console_debug.robot"
+        for arm in ARMS:
+            drawn = page.evaluate(f"{debug}.pointOf('{wrist[arm]}', {tcp_offset(arm)})")
+            assert np.linalg.norm(np.subtract(drawn, robot.tcp_pose(arm).translation)) < 0.01
+        drawn = page.evaluate(f"{debug}.pointOf('upper_neck', {camera_offset()})")
+        assert np.linalg.norm(np.subtract(drawn, robot.camera_pose().translation)) < 0.01
+
+    hands_where_the_kinematics_say()
+    shown = page.evaluate(COUNT_DRAWN)
+    page.evaluate("window.console_debug.robot.group.visible = false")
+    hidden = page.evaluate(COUNT_DRAWN)
+    page.evaluate("window.console_debug.robot.group.visible = true")
+    assert shown - hidden > 20_000, (shown, hidden)
+    before = page.evaluate(f"window.console_debug.robotScreenOf('{wrist['right']}')")
+
+    robot.set_arm_targets(
+        "right", robot.arm_joint_positions("right") + np.array([0.4, 0, 0, 0, -0.4, 0, 0, 0])
+    )
+    # The torso and head, which the loop never moves: straight to their servos.
+    for joint, value in (("torso", -0.1), ("head_pan", 0.4), ("head_tilt", 0.5)):
+        cell.data.ctrl[cell.model.actuator(robot.layout.prefix + joint).id] = value
+    assert drive_to(robot, -0.2, 0.1, 0.3, timeout_s=10.0)
+    robot.wait(1.0)
+    server.operator.tick(force=True)
+    page.wait_for_function(
+        f"window.console_debug.robot.latest.t >= {round(robot.time(), 3) - 1e-6}", timeout=10_000
+    )
+    hands_where_the_kinematics_say()
+    after = page.evaluate(f"window.console_debug.robotScreenOf('{wrist['right']}')")
+    assert np.hypot(after["x"] - before["x"], after["y"] - before["y"]) > 30, (before, after)
+    assert page.errors == []
+    page.close()
+
+
+def test_a_robot_model_that_cannot_load_is_said_in_the_log_without_the_token(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """When the server cannot give the robot's URDF (no armar package: 503), the page says so
+    in its log, never shows the token, draws no robot and goes on working."""
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.errors = []
+    page.on("pageerror", lambda e: page.errors.append(str(e)))
+    page.route("**/robot/armar6.urdf*", lambda route: route.fulfill(status=503, body="no armar"))
+    page.goto(f"http://127.0.0.1:{server.port}/?token={TOKEN}")
+    page.wait_for_function("window.console_debug?.robot.error", timeout=10_000)
+    log = page.inner_text("#log")
+    assert "robot's model did not load" in log and "503" in log and TOKEN not in log
+    assert page.evaluate("window.console_debug.robot.group.visible") is False
+    page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
     assert page.errors == []
     page.close()

@@ -1,9 +1,11 @@
-// The operator console's page: the robot's point cloud and the offered grasps in a three.js view,
-// the operator's commands over the websocket (/ws). Messages are those of console/_messages.py
-// (their JSON schema is /schema.json); poses are in the robot frame (z up), metres, wxyz.
+// The operator console's page: the robot's point cloud, the robot itself (robot.js) and the
+// offered grasps in a three.js view, the operator's commands over the websocket (/ws). Messages
+// are those of console/_messages.py (their JSON schema is /schema.json); poses are in the robot
+// frame (z up), metres, wxyz.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { cameraPanel } from './manual.js';
+import { RobotView } from './robot.js';
 import { installXR } from './xr.js';
 
 const TOKEN = document.querySelector('meta[name="console-token"]').content; // percent-encoded
@@ -29,7 +31,8 @@ const scene = new THREE.Scene();
 const world = new THREE.Group();
 scene.add(world);
 const camera = new THREE.PerspectiveCamera(50, 1, 0.01, 50);
-camera.position.set(-0.6, 0, 1.9); // behind and over the robot's head, looking ahead and down
+// Behind the robot's right shoulder and above it, looking ahead and down past its head.
+camera.position.set(-1.0, -1.7, 2.4);
 const controls = new OrbitControls(camera, renderer.domElement);
 controls.target.set(0.8, 0, 0.8);
 controls.update();
@@ -48,6 +51,9 @@ cloud.frustumCulled = false;
 world.add(cloud);
 const hands = new THREE.Group();
 world.add(hands);
+// ARMAR-6 in its measured pose; a model that cannot load (no armar package) is said in the log.
+const robot = new RobotView(TOKEN, (text) => logLine('refused', text));
+world.add(robot.group);
 let framed = false; // the view is pointed at the first cloud once; the operator moves it after
 
 function resize() {
@@ -88,7 +94,7 @@ function showCloud(announced, buffer) {
     framed = true;
     const c = g.boundingSphere.center;
     controls.target.copy(c);
-    camera.position.set(c.x - 1.1, c.y - 0.35, c.z + 0.9);
+    camera.position.set(c.x - 0.5, c.y - 1.6, c.z + 1.3); // from its right, clear of its arm
     controls.update();
   }
 }
@@ -97,7 +103,11 @@ function showCloud(announced, buffer) {
  * (approach along its z, closing along x), and an unseen box around it that takes the clicks. */
 function handOf(a) {
   const colour = a.green === true ? COLOURS.green : a.green === false ? COLOURS.red : COLOURS.unlabelled;
-  const material = new THREE.MeshLambertMaterial({ color: colour });
+  // A red hand is see-through: the objects and the green hands stay in sight behind it.
+  const red = a.green === false;
+  const material = new THREE.MeshLambertMaterial({
+    color: colour, transparent: red, opacity: red ? 0.35 : 1, depthWrite: !red,
+  });
   const hand = new THREE.Group();
   const { thick, deep, long } = FINGER;
   for (const side of [-1, 1]) {
@@ -118,8 +128,34 @@ function handOf(a) {
   const [w, x, y, z] = a.quaternion;
   hand.quaternion.set(x, y, z, w);
   hand.userData = { id: a.id, kind: 'hand', affordance: a, pick };
-  hand.visible = mode !== 'manual'; // the manual mode's grasp is the operator's line
+  hand.visible = handVisible(hand);
   return hand;
+}
+
+/** Whether a hand is shown: none in the manual mode (its grasp is the operator's line), red
+ * ones only when asked for. Pulls always. */
+function handVisible(h) {
+  if (h.userData.kind !== 'hand') return true;
+  return mode !== 'manual' && (h.userData.affordance.green !== false || $('show-red').checked);
+}
+
+function refreshVisibility() {
+  for (const h of hands.children) h.visible = handVisible(h);
+}
+
+/** What the operator is told of the hand or pull with id `id`, pointing at it. */
+function describe(id) {
+  const h = hands.children.find((c) => c.userData.id === id);
+  if (!h) return '';
+  if (h.userData.kind === 'pull') {
+    const p = h.userData.pull;
+    return `pull ${p.id}: the ${p.arm} arm's ${p.tool} drags it ${(100 * p.distance).toFixed(0)} cm`;
+  }
+  const a = h.userData.affordance;
+  const wide = `${(100 * a.width).toFixed(1)} cm wide`;
+  if (a.green === true) return `affordance ${a.id}: ${a.arm} arm, ${wide}`;
+  if (a.green === false) return `affordance ${a.id} (red): ${a.reason}`;
+  return `affordance ${a.id}: ${wide}, not labelled`;
 }
 
 /** A pull the robot offers (beyond the paper): a pad where the open hand presses on the
@@ -170,6 +206,18 @@ function pickAt(x, y) {
 
 let down = null;
 renderer.domElement.addEventListener('pointerdown', (e) => { down = [e.clientX, e.clientY]; });
+// Pointing at a hand or pull says what it is (a red one: why it is red).
+renderer.domElement.addEventListener('pointermove', (e) => {
+  const tip = $('tip');
+  const id = down ? null : pickAt(e.clientX, e.clientY);
+  tip.hidden = id === null;
+  if (id === null) return;
+  const r = view.getBoundingClientRect();
+  tip.textContent = describe(id);
+  tip.style.left = `${e.clientX - r.left + 14}px`;
+  tip.style.top = `${e.clientY - r.top + 14}px`;
+});
+renderer.domElement.addEventListener('pointerleave', () => { $('tip').hidden = true; });
 renderer.domElement.addEventListener('pointerup', (e) => {
   if (!down) return;
   const moved = Math.hypot(e.clientX - down[0], e.clientY - down[1]);
@@ -247,7 +295,7 @@ function receive(m) {
       $('mode').value = m.mode;
       camera2d.setMode(m.mode);
       mode = m.mode;
-      for (const h of hands.children) if (h.userData.kind === 'hand') h.visible = mode !== 'manual';
+      refreshVisibility();
       $('st-phase').textContent = m.execution_phase ? `${m.phase} (${m.execution_phase})` : m.phase;
       $('st-pending').textContent = m.pending ? `${m.pending} at the next decision` : '';
       if (m.phase === 'executing' && offer) showHands(offer, chosen);
@@ -259,14 +307,20 @@ function receive(m) {
         figures = { grasps: 0, placed: 0, failed: 0, aborted: 0, pulls: 0 };
       }
       for (const e of m.entries) {
-        logLine(e.outcome ?? e.kind, `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`, e.t);
+        // Each says its kind and outcome once: "look 3: ...", "execution failed: why".
+        const text = e.detail.startsWith(`${e.kind} `) ? e.detail
+          : e.outcome && e.detail.startsWith(e.outcome) ? `${e.kind} ${e.detail}`
+            : `${e.kind}${e.outcome ? ` ${e.outcome}` : ''}: ${e.detail}`;
+        logLine(e.outcome ?? e.kind, text, e.t);
         count(e);
         if (!m.replay && (e.kind === 'execution' || e.kind === 'pull')) showHands(null);
       }
+      if (m.replay && robot.error) logLine('refused', robot.error); // the page's own, kept
       showFigures();
       break;
     case 'refused': logLine('refused', `refused${m.of ? ` ${m.of}` : ''}: ${m.reason}`); break;
     case 'cloud': pendingCloud = m; break;
+    case 'robot': robot.show(m); break;
     default: logLine('refused', `unknown message ${m.type}`);
   }
 }
@@ -332,11 +386,19 @@ const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLi
 $('clear').onclick = clear;
 $('stop').onclick = () => send({ type: 'stop' });
 $('abort').onclick = abort;
+$('show-red').onchange = refreshVisibility;
 $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
+
+/** The client pixel (x, y) a scene point projects to. */
+function clientPixel(p) {
+  p.project(camera);
+  const r = renderer.domElement.getBoundingClientRect();
+  return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
+}
 
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
 window.console_debug = {
-  scene, world, camera, renderer, cloud, hands, pickAt,
+  scene, world, camera, renderer, cloud, hands, robot, pickAt,
   hands_shown: () => hands.children.filter((h) => h.userData.kind === 'hand' && h.visible)
     .map((h) => h.userData.affordance),
   pulls_shown: () => hands.children.filter((h) => h.userData.kind === 'pull').map((h) => h.userData.pull),
@@ -346,9 +408,12 @@ window.console_debug = {
     if (!h) return null;
     const p = new THREE.Vector3();
     h.userData.pick.getWorldPosition(p);
-    p.project(camera);
-    const r = renderer.domElement.getBoundingClientRect();
-    return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
+    return clientPixel(p);
+  },
+  /** The client pixel (x, y) of the robot's link `link` (its URDF name), or null. */
+  robotScreenOf(link) {
+    const at = robot.pointOf(link);
+    return at && clientPixel(world.localToWorld(new THREE.Vector3(...at)));
   },
   render: () => renderer.render(scene, camera),
   offer: () => offer,
