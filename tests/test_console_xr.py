@@ -164,8 +164,9 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
 ) -> None:
     """With the emulator, Enter VR starts an immersive session in which the robot frame stands
     upright with the box in front of the operator and the green hands drawn; the right
-    controller's trigger, its ray on a green hand, makes the robot execute that very grasp, and
-    the log shows the outcome, in the page and on the left controller's panel. Leaving VR puts
+    controller's ray on a green hand is said on the left controller's panel, its trigger makes
+    the robot execute that very grasp, and the log shows the outcome, in the page and on the
+    panel. Leaving VR puts
     the desktop view back."""
     page = _open_emulated(browser, server)
     t, out = episode(server, bar)
@@ -185,6 +186,10 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     page.evaluate("window.console_debug.hands.visible = true")
     assert with_hands > 300 and without < with_hands / 10, (with_hands, without)
     chosen = _aim_right_at(page, green_ids(page))
+    # The left controller's panel says what the ray is on, as the page's tip does.
+    page.wait_for_function(
+        f"window.console_debug.xr.panelText()?.includes('affordance {chosen}:')", timeout=5_000
+    )
     _press(page, TRIGGER)
     page.wait_for_function(
         "document.getElementById('st-phase').textContent.includes('(')", timeout=60_000

@@ -65,7 +65,9 @@ function resize() {
 new ResizeObserver(resize).observe(view);
 resize();
 // In VR the headset drives the camera (renderer.xr); xr.update polls the controllers' buttons.
-const xr = installXR({ renderer, scene, camera, controls, world, hands, choose, clear, abort, log: logLine });
+const xr = installXR({
+  renderer, scene, camera, controls, world, hands, describe, choose, clear, abort, log: logLine,
+});
 renderer.setAnimationLoop(() => {
   if (!renderer.xr.isPresenting) controls.update();
   xr.update();

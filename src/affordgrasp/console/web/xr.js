@@ -67,8 +67,9 @@ async function emulatorIfAsked(log) {
  * VR for the page. `page` gives what it shares: renderer, scene, camera, controls (the
  * OrbitControls, whose camera is put back after a session), world (the robot-frame group),
  * hands (the group of offered hands and pulls; each one's userData has its id and its pick
- * box, which takes the clicks and the rays), and the operator's commands choose(id), clear()
- * and abort(), and log(cls, text). Returns `update()`, to call in the animation loop before
+ * box, which takes the clicks and the rays), describe(id) (what the operator is told of one,
+ * pointing at it), and the operator's commands choose(id), clear() and abort(), and
+ * log(cls, text). Returns `update()`, to call in the animation loop before
  * rendering (it polls the controllers' buttons), and `debug`, for the page's tests.
  */
 export function installXR(page) {
@@ -131,15 +132,16 @@ export function installXR(page) {
     } catch { /* no buzz, no harm */ }
   }
 
-  /** Each frame while presenting: the rays cut at the hand they meet, and the buttons' presses
-   * (a button acts once as it goes down, not for as long as it is held). */
+  /** Each frame while presenting: the rays cut at the hand they meet (said on the panel), and
+   * the buttons' presses (a button acts once as it goes down, not for as long as it is held). */
   function update() {
     if (!renderer.xr.isPresenting) return;
-    panel.update();
+    const pointing = [];
     for (const c of controllers) {
       const hit = c.userData.source === null ? null : aimed(c);
       const ray = c.children[0];
       c.userData.hovered = hit ? hit.hand.userData.id : null;
+      if (hit) pointing.push(page.describe(hit.hand.userData.id));
       ray.scale.z = hit ? hit.distance : RAY_M;
       // The target's colour: that of its first mesh (a hand's finger, a pull's arrow head).
       ray.material.color.set(hit ? hit.hand.getObjectByProperty('isMesh', true).material.color : RAY_COLOUR);
@@ -151,6 +153,7 @@ export function installXR(page) {
       if (went(BUTTON.abort)) page.abort();
       c.userData.pressed = now;
     }
+    panel.update(pointing.join('; '));
   }
 
   // While presenting, the robot frame stands upright (z up -> y up) around the operator; the

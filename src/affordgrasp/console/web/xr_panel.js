@@ -1,14 +1,15 @@
 // The status in the headset: a small panel on the left controller, like a watch, with the
-// page's mode, phase and link, and its log's last line (how the last grasp ended, a refusal). The
-// page's side panel is out of sight in an immersive session; this copies what matters of it.
+// page's mode, phase and link, its log's last line (how the last grasp ended, a refusal), and
+// what a ray points at (as the page's tip says it: a red hand's reason). The page's side panel
+// is out of sight in an immersive session; this copies what matters of it.
 import * as THREE from 'three';
 
-const SIZE_M = [0.16, 0.06]; // the panel, metres
-const PX = [512, 192]; // its canvas, pixels
+const SIZE_M = [0.16, 0.075]; // the panel, metres
+const PX = [512, 240]; // its canvas, pixels
 const INK = { placed: '#4ade80', failed: '#f87171', aborted: '#f87171', refused: '#f87171' };
 
-/** The panel: `mesh` (to hang on a controller), `update()` each frame (it redraws only when the
- * text changed), `text()` what it shows. */
+/** The panel: `mesh` (to hang on a controller), `update(pointing)` each frame with what a ray
+ * points at ('' for nothing; it redraws only when the text changed), `text()` what it shows. */
 export function statusPanel() {
   const canvas = document.createElement('canvas');
   [canvas.width, canvas.height] = PX;
@@ -24,12 +25,13 @@ export function statusPanel() {
   mesh.rotation.x = -0.7;
   let shown = null;
 
-  function update() {
+  function update(pointing) {
     const status = (id) => document.getElementById(id).textContent;
     const last = document.querySelector('#log li:last-child'); // its time, then its text
     const lines = [
       `${status('st-mode')}, ${status('st-phase')}; link ${status('st-link')}`,
       last ? [...last.childNodes].map((n) => n.textContent).join(' ') : '',
+      pointing,
     ];
     const text = lines.join('\n');
     if (text === shown) return;
@@ -42,6 +44,8 @@ export function statusPanel() {
     ctx.fillText(lines[0], 16, 48, PX[0] - 32);
     ctx.fillStyle = (last && INK[last.className]) || '#d1d5db';
     wrap(lines[1], 2).forEach((l, i) => ctx.fillText(l, 16, 100 + i * 40, PX[0] - 32));
+    ctx.fillStyle = '#facc15';
+    ctx.fillText(wrap(pointing, 1)[0], 16, 210, PX[0] - 32);
     texture.needsUpdate = true;
   }
 
