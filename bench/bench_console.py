@@ -99,6 +99,13 @@ class Figures:
         return self.total_bytes / self.duration_s
 
     @property
+    def bytes_per_robot_s(self) -> float:
+        """The bytes over the episode's robot (simulated) time: the rate of a real robot's
+        link, which moves in real time, whatever this machine's speed (an operator who
+        answers at once; one who thinks makes it lower)."""
+        return self.total_bytes / self.result.sim_time_s
+
+    @property
     def reference_bytes(self) -> int:
         """What the same run would have sent with the console's stream of before."""
         assert self.reference is not None
@@ -126,6 +133,8 @@ class Figures:
             "looks": self.reference.looks,
             "duration_s": self.duration_s,
             "bytes_per_s": self.bytes_per_s,
+            "robot_time_s": self.result.sim_time_s,
+            "bytes_per_robot_s": self.bytes_per_robot_s,
             "passes": self.bytes_per_s < TARGET_BPS,
             "reference_cloud_bytes": self.reference.cloud_bytes,
             "reference_clouds": self.reference.clouds,
@@ -328,6 +337,8 @@ def report(f: Figures, *, seed: int, n_objects: int, object_set: str, voxel: flo
         f"{f.binary_bytes:,d} B ({f.clouds} clouds for {f.reference.looks} looks)",
         f"rate         {kb:10.1f} kB/s to the client: {verdict} the target of "
         f"{TARGET_BPS / 1000:.0f} kB/s",
+        f"             {f.bytes_per_robot_s / 1000:10.1f} kB/s at the robot's pace "
+        f"({r.sim_time_s:.1f} s of robot time; the wall time's rate depends on this machine)",
         f"robot        {f.robot_bytes:>12,d} B in {f.robot_messages} joint-state messages: "
         f"{f.robot_bytes / f.duration_s / 1000:.1f} kB/s",
         f"reference    {f.reference_bytes:>12,d} B ({f.reference.clouds} whole-view clouds, "
