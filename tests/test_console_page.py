@@ -144,7 +144,15 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
         "document.getElementById('st-phase').textContent.includes('(')", timeout=60_000
     )
     shot = os.environ.get("AFFORDGRASP_CONSOLE_SCREENSHOT")
-    if shot:  # docs/console.png: the page during a grasp
+    if shot:  # docs/console.png: the page during a grasp, the hand closing on the bar
+        page.evaluate(  # the phase may pass between two polls: watched as it changes
+            """() => new Promise((done) => {
+              const el = document.getElementById('st-phase');
+              new MutationObserver((_, o) => {
+                if (/close|lift/.test(el.textContent)) { o.disconnect(); done(); }
+              }).observe(el, { childList: true, subtree: true, characterData: true });
+            })"""
+        )
         page.screenshot(path=shot)
     outcome = page.locator("#log li.placed, #log li.failed, #log li.aborted")
     outcome.first.wait_for(timeout=240_000)

@@ -96,7 +96,7 @@ function showCloud(announced, buffer) {
     framed = true;
     const c = g.boundingSphere.center;
     controls.target.copy(c);
-    camera.position.set(c.x - 0.5, c.y - 1.6, c.z + 1.3); // from its right, clear of its arm
+    camera.position.set(c.x + 0.2, c.y - 1.2, c.z + 1.0); // from the robot's right, clear of it
     controls.update();
   }
 }
