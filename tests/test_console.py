@@ -391,6 +391,7 @@ def test_an_unknown_id_is_refused_and_one_decision_is_taken_per_question(
     t, got = _deciding(server.operator, _offer((3, 4)))
     offer = a.until(lambda m: isinstance(m, OfferMessage) and m.awaiting)
     assert [r.id for r in offer.affordances] == [3, 4]
+    assert (offer.box.center, offer.box.size, offer.box.yaw) == ((0, 0, 0), (0.5, 0.5, 0.2), 0)
     assert a.until(lambda m: isinstance(m, CloudMessage)).points == 2
     a.send({"type": "choose", "id": 99})
     r = a.refusal()

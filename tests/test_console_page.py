@@ -88,6 +88,12 @@ def test_a_pull_the_robot_offers_is_drawn_and_chosen_by_a_click(
         "window.console_debug.pulls_shown().length === 1", timeout=10_000, polling=100
     )
     assert "1 pull" in page.inner_text("#st-offer")
+    # The known box is outlined where the offer says it is.
+    outline = page.evaluate(
+        "(() => { const b = window.console_debug.boxOutline;"
+        " return [b.visible, b.position.toArray(), b.scale.toArray()]; })()"
+    )
+    assert outline == [True, [0.8, 0.0, 0.75], [0.4, 0.4, 0.2]]
     # Pointing at the red hand says why it is red; unticked, red hands are neither drawn nor
     # picked.
     red = page.evaluate("window.console_debug.screenOf(2)")

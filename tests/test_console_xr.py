@@ -8,6 +8,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+import numpy as np
 import pytest
 from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
@@ -132,6 +133,32 @@ def test_without_a_headset_or_the_emulator_no_enter_vr_is_offered(
     assert not page.is_visible("#xr")
     assert page.evaluate("window.console_debug.xr.xrDevice") is None
     page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
+    assert page.errors == []
+    page.close()
+
+
+def test_the_vr_stance_is_beside_the_known_box_facing_it_however_it_turns(
+    browser: Any, server: ConsoleServer
+) -> None:
+    """The operator stands on the known box's +y side, its standoff from the side wall, facing
+    the box's centre, for a box turned any way (not a spot fitted to the simulated cell's)."""
+    page = open_page(browser, server)
+    stances = page.evaluate(
+        """async () => {
+          const { stanceOf } = await import('/page/xr.js');
+          return [0, 0.7, Math.PI / 2, -2.5].map((yaw) => {
+            const s = stanceOf({ center: [1.0, -0.4, 0.9], size: [0.5, 0.6, 0.2], yaw });
+            return [s.at.x, s.at.y, s.at.z, s.facing.x, s.facing.y, s.facing.z];
+          });
+        }"""
+    )
+    for yaw, (x, y, z, fx, fy, fz) in zip([0, 0.7, np.pi / 2, -2.5], stances, strict=True):
+        to_centre = np.array([1.0 - x, -0.4 - y])
+        assert z == 0 and fz == 0
+        assert np.linalg.norm(to_centre) == pytest.approx(0.3 + 0.47)
+        assert np.allclose(to_centre / np.linalg.norm(to_centre), [fx, fy])
+        # On the box's own +y side.
+        assert np.dot(-to_centre, [-np.sin(yaw), np.cos(yaw)]) == pytest.approx(0.77)
     assert page.errors == []
     page.close()
 

@@ -135,10 +135,20 @@ class ImageInfo(_Message):
     url: str | None
 
 
+class BoxRecord(_Message):
+    """The known box (its inner volume): ``center`` (m, robot frame), ``size`` along its own
+    x, y, z (m) and ``yaw`` about the robot's z (rad), as ``affordgrasp.geometry.BoxSpec``."""
+
+    center: Vec3
+    size: Vec3
+    yaw: float
+
+
 class OfferMessage(_Message):
     """A look and what it offers. ``awaiting`` is true when the robot waits for the
     operator's decision on it (manual and semi-autonomous modes); in the autonomous mode the
-    policy decides and ``chosen`` is its choice."""
+    policy decides and ``chosen`` is its choice. ``box`` is the source box the robot knows
+    (the page outlines it, and a VR session stands the operator beside it)."""
 
     type: Literal["offer"] = "offer"
     look: int
@@ -148,6 +158,7 @@ class OfferMessage(_Message):
     pulls: list[PullRecord]
     chosen: int | None
     image: ImageInfo
+    box: BoxRecord
     wall: float
 
 

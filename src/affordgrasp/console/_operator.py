@@ -27,6 +27,7 @@ from collections.abc import Callable
 from affordgrasp.console._messages import (
     AbortMessage,
     AffordanceRecord,
+    BoxRecord,
     ChooseMessage,
     ClearMessage,
     ClientMessage,
@@ -122,6 +123,9 @@ def offer_message(offer: Offer, *, awaiting: bool) -> OfferMessage:
             cy=k.cy,
             T_robot_camera=pose,  # type: ignore[arg-type]
             url=None if frame.rgb is None else f"/image/{offer.look}.png",
+        ),
+        box=BoxRecord(
+            center=offer.scene.box.center, size=offer.scene.box.size, yaw=offer.scene.box.yaw
         ),
         wall=time.time(),
     )

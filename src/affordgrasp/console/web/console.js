@@ -51,6 +51,21 @@ cloud.frustumCulled = false;
 world.add(cloud);
 const hands = new THREE.Group();
 world.add(hands);
+// The source box the robot knows (the offer's), outlined: the cloud shows what the camera sees
+// of it, this where it is.
+const boxOutline = new THREE.LineSegments(
+  new THREE.EdgesGeometry(new THREE.BoxGeometry(1, 1, 1)),
+  new THREE.LineBasicMaterial({ color: 0x93c5fd, transparent: true, opacity: 0.6 }),
+);
+boxOutline.visible = false;
+world.add(boxOutline);
+
+function showBox(b) {
+  boxOutline.position.set(...b.center);
+  boxOutline.scale.set(...b.size);
+  boxOutline.rotation.set(0, 0, b.yaw);
+  boxOutline.visible = true;
+}
 // ARMAR-6 in its measured pose; a model that cannot load (no armar package) is said in the log.
 const robot = new RobotView(TOKEN, (text) => logLine('refused', text));
 world.add(robot.group);
@@ -67,6 +82,7 @@ resize();
 // In VR the headset drives the camera (renderer.xr); xr.update polls the controllers' buttons.
 const xr = installXR({
   renderer, scene, camera, controls, world, hands, describe, choose, clear, abort, log: logLine,
+  box: () => offer?.box ?? null,
 });
 renderer.setAnimationLoop(() => {
   if (!renderer.xr.isPresenting) controls.update();
@@ -284,6 +300,7 @@ function receive(m) {
     case 'hello': break;
     case 'offer':
       offer = m;
+      showBox(m.box);
       camera2d.showOffer(m);
       chosen = m.chosen;
       showHands(m);
@@ -400,7 +417,7 @@ function clientPixel(p) {
 
 // For the page's tests (and a curious operator's devtools): where things are on the screen.
 window.console_debug = {
-  scene, world, camera, renderer, cloud, hands, robot, pickAt,
+  scene, world, boxOutline, camera, renderer, cloud, hands, robot, pickAt,
   hands_shown: () => hands.children.filter((h) => h.userData.kind === 'hand' && h.visible)
     .map((h) => h.userData.affordance),
   pulls_shown: () => hands.children.filter((h) => h.userData.kind === 'pull').map((h) => h.userData.pull),

@@ -8,20 +8,35 @@
 import * as THREE from 'three';
 import { statusPanel } from './xr_panel.js';
 
-// Where the operator stands in VR, in the robot frame (metres, z up): beside the source box on
-// the robot's left, facing it (robot -y), its near half within arm's reach, the robot to the
-// right and the target box beyond it. Tuned to the simulated cell (box centre 0.66, 0, 0.91).
-const STANCE = { at: new THREE.Vector3(0.66, 0.85, 0), facing: new THREE.Vector3(0, -1, 0) };
+// Where the operator stands in VR: beside the known source box on the robot's left (the box's
+// +y side), facing it, the box's near half within arm's reach, the robot to the right and the
+// target box beyond it; floor height. Before the first look (no box known yet), where that is
+// for the simulated cell's box.
+const STANDOFF_M = 0.47; // from the box's side wall to the operator's feet
+const NO_BOX_STANCE = { at: new THREE.Vector3(0.66, 0.85, 0), facing: new THREE.Vector3(0, -1, 0) };
+
+/** The stance beside `box` (a BoxRecord: centre, size, yaw, robot frame), or the default. */
+export function stanceOf(box) {
+  if (!box) return NO_BOX_STANCE;
+  const [cx, cy] = box.center;
+  const side = box.size[1] / 2 + STANDOFF_M;
+  const c = Math.cos(box.yaw), s = Math.sin(box.yaw);
+  // The box's own +y axis in the robot frame is (-sin yaw, cos yaw).
+  return {
+    at: new THREE.Vector3(cx - s * side, cy + c * side, 0),
+    facing: new THREE.Vector3(s, -c, 0),
+  };
+}
 const BUTTON = { clear: 4, abort: 5 }; // xr-standard indices on Touch: A/X = 4, B/Y = 5
 const RAY_M = 3; // length of a controller's ray that hits nothing
 const EMULATED_PITCH = -0.6; // rad: the emulated headset looks down at the box, as one at a table
 const RAY_COLOUR = 0xe5e7eb; // on a hand, the ray takes the hand's colour
 
-/** The rotation (robot frame -> local-floor, y up) and offset that put the operator at STANCE:
- * their right is scene +x, up +y, forward -z. */
-function worldPoseInFloor() {
+/** The rotation (robot frame -> local-floor, y up) and offset that put the operator at
+ * `stance`: their right is scene +x, up +y, forward -z. */
+function worldPoseInFloor(stance) {
   const up = new THREE.Vector3(0, 0, 1);
-  const forward = STANCE.facing.clone().setZ(0).normalize();
+  const forward = stance.facing.clone().setZ(0).normalize();
   const right = new THREE.Vector3().crossVectors(forward, up);
   const m = new THREE.Matrix4().set(
     right.x, right.y, right.z, 0,
@@ -30,7 +45,7 @@ function worldPoseInFloor() {
     0, 0, 0, 1,
   );
   const quaternion = new THREE.Quaternion().setFromRotationMatrix(m);
-  const position = STANCE.at.clone().applyQuaternion(quaternion).negate();
+  const position = stance.at.clone().applyQuaternion(quaternion).negate();
   return { position, quaternion };
 }
 
@@ -66,7 +81,7 @@ async function emulatorIfAsked(log) {
 /**
  * VR for the page. `page` gives what it shares: renderer, scene, camera, controls (the
  * OrbitControls, whose camera is put back after a session), world (the robot-frame group),
- * hands (the group of offered hands and pulls; each one's userData has its id and its pick
+ * box() (the known source box of the latest offer, or null), hands (the group of offered hands and pulls; each one's userData has its id and its pick
  * box, which takes the clicks and the rays), describe(id) (what the operator is told of one,
  * pointing at it), and the operator's commands choose(id), clear() and abort(), and
  * log(cls, text). Returns `update()`, to call in the animation loop before
@@ -164,7 +179,7 @@ export function installXR(page) {
       world: [world.position.clone(), world.quaternion.clone()],
       camera: [camera.position.clone(), camera.quaternion.clone()],
     };
-    const pose = worldPoseInFloor();
+    const pose = worldPoseInFloor(stanceOf(page.box()));
     world.position.copy(pose.position);
     world.quaternion.copy(pose.quaternion);
     controls.enabled = false;
