@@ -644,3 +644,17 @@ def test_a_line_drawn_in_manual_mode_executes_a_grasp(server: ConsoleServer, bar
     assert result.grasps[0].by == "line" and result.grasps[0].mode == "manual"
     assert result.grasps[0].success == (entry.outcome == "placed")
     c.close()
+
+
+def test_the_console_commands_episode_is_the_one_its_arguments_ask_for() -> None:
+    """``affordgrasp console --sim`` runs the episode ``run`` would: objects, set and the
+    platform's mobility as given (the view then shows the platform drive)."""
+    from affordgrasp.cli import build_parser
+    from affordgrasp.commands.console import episode_config
+
+    args = build_parser().parse_args(
+        ["console", "--sim", "--mobile", "--n-objects", "3", "--object-set", "paper"]
+    )
+    config = episode_config(args)
+    assert (config.mobile, config.n_objects, config.object_set) == (True, 3, "paper")
+    assert not episode_config(build_parser().parse_args(["console", "--sim"])).mobile

@@ -68,6 +68,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--object-set", choices=("full", "paper"), default="full")
     p.add_argument("--policy", default="clearance", help="the autonomous mode's policy")
     p.add_argument(
+        "--mobile",
+        action="store_true",
+        help="beyond the paper: the platform drives to other stances when no grasp is "
+        "executable from where it stands (the view shows it move)",
+    )
+    p.add_argument(
         "--voxel",
         type=voxel,
         default=0.01,
@@ -137,13 +143,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def episode_config(args: argparse.Namespace) -> Any:
+    """The episode's ``EpisodeConfig`` from the command's arguments."""
+    from affordgrasp.experiments import EpisodeConfig
+
+    return EpisodeConfig(n_objects=args.n_objects, object_set=args.object_set, mobile=args.mobile)
+
+
 def _episode(args: argparse.Namespace, operator: object, server: object) -> None:
     """One episode in the simulated cell with the console as its operator; the clouds sent
     are cropped to the cell's two boxes, and the robot's joint states are watched for the
     page's model of it."""
     from affordgrasp.commands.extract import write_json_atomic
     from affordgrasp.console import ConsoleOperator, ConsoleServer, CropRegion
-    from affordgrasp.experiments import EpisodeConfig, run_episode
+    from affordgrasp.experiments import run_episode
 
     assert isinstance(operator, ConsoleOperator) and isinstance(server, ConsoleServer)
 
@@ -157,7 +170,7 @@ def _episode(args: argparse.Namespace, operator: object, server: object) -> None
         policy=args.policy,
         operator=factory,
         objects=args.objects,
-        config=EpisodeConfig(n_objects=args.n_objects, object_set=args.object_set),
+        config=episode_config(args),
         on_robot=operator.watch,
     )
     summary = (
