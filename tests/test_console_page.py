@@ -45,6 +45,17 @@ def test_a_page_without_the_token_gets_401(browser: Any, server: ConsoleServer) 
     page.close()
 
 
+def test_the_escape_key_sends_an_abort(browser: Any, server: ConsoleServer) -> None:
+    """Escape is the Abort button's key: pressed with nothing running, the abort reaches the
+    robot's operator, which says there is nothing to abort."""
+    page = open_page(browser, server)
+    page.wait_for_function("document.getElementById('st-link').textContent === 'connected'")
+    page.keyboard.press("Escape")
+    page.locator("#log li.refused", has_text="nothing to abort").wait_for(timeout=5_000)
+    assert page.errors == []
+    page.close()
+
+
 def test_the_page_connects_and_reconnects_when_the_link_drops(
     browser: Any, server: ConsoleServer
 ) -> None:

@@ -405,6 +405,11 @@ const camera2d = cameraPanel({ root: $('camera'), token: TOKEN, send, log: logLi
 $('clear').onclick = clear;
 $('stop').onclick = () => send({ type: 'stop' });
 $('abort').onclick = abort;
+// Escape aborts from anywhere on the page, as the red button does: an operator watching the
+// arm should not have to find the button first.
+document.addEventListener('keydown', (e) => {
+  if (e.key === 'Escape' && !e.repeat) abort();
+});
 $('show-red').onchange = refreshVisibility;
 $('mode').onchange = (e) => send({ type: 'mode', mode: e.target.value });
 
