@@ -60,17 +60,24 @@ def open_page(browser: Any, s: ConsoleServer, query: str = "") -> Any:
 
 
 def episode(
-    s: ConsoleServer, bar: str, mode: str = "semi-autonomous"
+    s: ConsoleServer, bar: str, mode: str = "semi-autonomous", *, speed: float | None = None
 ) -> tuple[threading.Thread, list[Any]]:
     """One episode with the bar, the console its operator, on a thread; the clouds cropped to
-    the cell's boxes and the robot watched as ``affordgrasp console --sim`` does."""
+    the cell's boxes and the robot watched as ``affordgrasp console --sim`` does, and with
+    ``speed`` paced as it is (1: real time; None: as fast as it goes)."""
     from affordgrasp.console import CropRegion
+    from affordgrasp.sim.pace import Pacer
 
     def factory(cell: Any, seed: int) -> ConsoleOperator:
         s.crop_to(CropRegion((cell.source_box, cell.target_box)))
         return s.operator
 
-    return episode_on_thread(factory, bar, mode=mode, on_robot=s.operator.watch)
+    def on_robot(robot: Any) -> None:
+        s.operator.watch(robot)
+        if speed is not None:
+            robot.add_tick_callback(Pacer(speed))
+
+    return episode_on_thread(factory, bar, mode=mode, on_robot=on_robot)
 
 
 def offer_with_a_pull() -> Any:

@@ -193,9 +193,10 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
 def test_the_abort_button_stops_a_running_grasp(
     browser: Any, server: ConsoleServer, bar: str
 ) -> None:
-    """Abort pressed while the arm moves ends the execution as aborted, and the log says so."""
+    """Abort pressed while the arm moves ends the execution as aborted, and the log says so
+    (the cell at the robot's real pace, as the console's default)."""
     page = open_page(browser, server)
-    t, out = episode(server, bar)
+    t, out = episode(server, bar, speed=1.0)
     wait_for_choice(page)
     _, at = clickable_green(page)
     page.mouse.click(at["x"], at["y"])

@@ -110,18 +110,28 @@ def _aim_right_at(page: Any, ids: list[int]) -> int:
     raise AssertionError(f"the right controller's ray met none of the hands {ids} first")
 
 
+# Resolves after `n` more frames of the session: what the emulator was told before, the page's
+# frames have seen by then, however slowly SwiftShader draws them on a busy machine.
+XR_FRAMES = """(n) => new Promise((done) => {
+  const session = window.console_debug.renderer.xr.getSession();
+  let k = 0;
+  const frame = () => (++k >= n ? done(true) : session.requestAnimationFrame(frame));
+  session.requestAnimationFrame(frame);
+})"""
+
+
 def _press(page: Any, button: int) -> None:
-    """Press the right controller's button and let it go once the page's frame has seen it."""
+    """Press the right controller's button, hold it for two of the session's frames (it acts
+    once, on the way down; a trigger selects on the way up), and let it go."""
     page.evaluate(f"{RIGHT}.updateButtonValue('{BUTTON_ID[button]}', 1)")
-    page.wait_for_function(f"{RIGHT}.inputSource.gamepad.buttons[{button}].pressed")
-    page.wait_for_timeout(100)  # a few frames with it held: it acts once, on the way down
+    page.evaluate(XR_FRAMES, 2)
     _release(page, button)
 
 
 def _release(page: Any, button: int) -> None:
-    """Let the right controller's button go, and wait until the page's frame has seen it."""
+    """Let the right controller's button go, for two of the session's frames."""
     page.evaluate(f"{RIGHT}.updateButtonValue('{BUTTON_ID[button]}', 0)")
-    page.wait_for_function(f"!{RIGHT}.inputSource.gamepad.buttons[{button}].pressed")
+    page.evaluate(XR_FRAMES, 2)
 
 
 def test_without_a_headset_or_the_emulator_no_enter_vr_is_offered(
@@ -250,9 +260,11 @@ def test_in_emulated_vr_a_clears_the_hands_and_b_aborts_a_grasp(
     browser: Any, server: ConsoleServer, bar: str
 ) -> None:
     """The right controller's A forgets the offered hands and the robot looks again (a fresh
-    offer); B, pressed as the chosen grasp starts to run, aborts it, and the log says so."""
+    offer); B, pressed as the chosen grasp starts to run, aborts it, and the log says so. The
+    cell runs at the robot's real pace, as ``affordgrasp console --sim`` does by default: as
+    fast as it goes, the grasp would be over sooner than the page's frames come."""
     page = _open_emulated(browser, server)
-    t, out = episode(server, bar)
+    t, out = episode(server, bar, speed=1.0)
     wait_for_choice(page)
     _enter_vr(page)
     look = page.inner_text("#st-offer")

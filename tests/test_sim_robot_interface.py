@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -152,3 +154,32 @@ def test_a_robot_without_colour_sees_the_same_points_with_no_image(cell: Cell) -
     assert with_colour.rgb is not None and with_colour.cloud_camera.colors is not None
     assert without.rgb is None and without.cloud_camera.colors is None
     np.testing.assert_array_equal(without.cloud_camera.points, with_colour.cloud_camera.points)
+
+
+def test_a_paced_robot_moves_at_the_wall_clocks_pace_and_never_rushes_after_a_hold(
+    robot: SimRobot,
+) -> None:
+    """With a ``Pacer`` the simulated time keeps to ``speed`` times the wall clock's; held
+    for a while (an operator deciding), it goes on at that pace instead of catching up."""
+    from affordgrasp.sim.pace import Pacer
+
+    remove = robot.add_tick_callback(Pacer(1.0))
+    try:
+        t0 = time.monotonic()
+        robot.wait(0.5)
+        assert time.monotonic() - t0 >= 0.45
+        time.sleep(0.6)  # held: nothing steps
+        t0 = time.monotonic()
+        robot.wait(0.3)
+        assert time.monotonic() - t0 >= 0.25, "it rushed to catch up the hold"
+    finally:
+        remove()
+    fast = robot.add_tick_callback(Pacer(5.0))
+    try:
+        t0 = time.monotonic()
+        robot.wait(1.0)
+        assert 0.17 <= time.monotonic() - t0 < 0.6
+    finally:
+        fast()
+    with pytest.raises(InputError, match="speed"):
+        Pacer(0.0)

@@ -37,6 +37,17 @@ def voxel(text: str) -> float:
     return value
 
 
+def speed(text: str) -> float:
+    """A pace: simulated seconds per wall second, >= 0 (0: unpaced)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be >= 0 (0: as fast as it goes), got {value}")
+    return value
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "console",
@@ -67,6 +78,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--n-objects", type=int, default=6, help="objects in the box (default 6)")
     p.add_argument("--object-set", choices=("full", "paper"), default="full")
     p.add_argument("--policy", default="clearance", help="the autonomous mode's policy")
+    p.add_argument(
+        "--speed",
+        type=speed,
+        default=1.0,
+        help="the simulated cell's pace, simulated seconds per second (default 1: real time, "
+        "as the robot would move; 0: as fast as this machine can)",
+    )
     p.add_argument(
         "--mobile",
         action="store_true",
@@ -150,6 +168,16 @@ def episode_config(args: argparse.Namespace) -> Any:
     return EpisodeConfig(n_objects=args.n_objects, object_set=args.object_set, mobile=args.mobile)
 
 
+def on_robot(args: argparse.Namespace, operator: Any, robot: Any) -> None:
+    """The simulated robot, once built: the console watches its joint states, and its time
+    is paced to ``--speed`` times the wall clock's (none with 0)."""
+    from affordgrasp.sim.pace import Pacer
+
+    operator.watch(robot)
+    if args.speed > 0:
+        robot.add_tick_callback(Pacer(args.speed))
+
+
 def _episode(args: argparse.Namespace, operator: object, server: object) -> None:
     """One episode in the simulated cell with the console as its operator; the clouds sent
     are cropped to the cell's two boxes, and the robot's joint states are watched for the
@@ -171,7 +199,7 @@ def _episode(args: argparse.Namespace, operator: object, server: object) -> None
         operator=factory,
         objects=args.objects,
         config=episode_config(args),
-        on_robot=operator.watch,
+        on_robot=lambda robot: on_robot(args, operator, robot),
     )
     summary = (
         f"cleared {result.objects_cleared}/{result.objects_total} objects with "

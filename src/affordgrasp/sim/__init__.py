@@ -1,5 +1,6 @@
 """The simulated ARMAR-6 work cell: robot, objects, boxes, table and head RGB-D camera (MuJoCo).
 
 Import the submodules (``affordgrasp.sim.objects``, ``affordgrasp.sim.cell``,
-``affordgrasp.sim.camera``, ``affordgrasp.sim.robot``); this package imports nothing heavy itself.
+``affordgrasp.sim.camera``, ``affordgrasp.sim.robot``, ``affordgrasp.sim.pace``); this package
+imports nothing heavy itself.
 """
