@@ -20,8 +20,13 @@ planning runs inside that phase, so the arm's first joint target comes later by 
 time; the script measures that too, in the same process and on the same clock (the simulated
 robot's ``set_arm_targets`` is watched, nothing in the loop changes): "first command".
 
+The cell runs at the robot's real pace by default (``--speed 1``), as ``affordgrasp console
+--sim`` does: the rate is then what the console's link carries at its default settings.
+``--speed 0`` runs it as fast as the machine goes, a stress of the link; the rate "at the
+robot's pace" (bytes over simulated time) is reported either way.
+
     .venv/bin/python bench/bench_console.py [--seed 1] [--n-objects 6] [--object-set paper]
-        [--voxel 0.01]
+        [--voxel 0.01] [--speed 1]
 """
 
 from __future__ import annotations
@@ -199,8 +204,10 @@ def run(
     voxel: float = 0.01,
     objects: Sequence[str] = (),
     timeout_s: float = 3600.0,
+    speed: float = 0.0,
 ) -> Figures:
-    """One episode behind a real console, one real websocket client as its operator."""
+    """One episode behind a real console, one real websocket client as its operator; the cell
+    paced to ``speed`` simulated seconds per second (0: as fast as it goes)."""
     from websockets.sync.client import connect
 
     from affordgrasp.console import ConsoleOperator, ConsoleServer, CropRegion, parse_server
@@ -214,6 +221,7 @@ def run(
     from affordgrasp.execution import Phase
     from affordgrasp.experiments import EpisodeConfig, run_episode
     from affordgrasp.loop import Offer, Stop, SwitchMode
+    from affordgrasp.sim.pace import Pacer
 
     first_motion = str(Phase.PRE_POSE)
     reference = Reference(voxel)
@@ -238,6 +246,11 @@ def run(
         server.crop_to(CropRegion((cell.source_box, cell.target_box)))
         return operator
 
+    def on_robot(robot: Any) -> None:
+        operator.watch(robot)
+        if speed > 0:
+            robot.add_tick_callback(Pacer(speed))
+
     def episode() -> None:
         try:
             out.append(
@@ -247,7 +260,7 @@ def run(
                     operator=factory,
                     objects=list(objects),
                     config=EpisodeConfig(n_objects=n_objects, object_set=object_set),
-                    on_robot=operator.watch,
+                    on_robot=on_robot,
                 )
             )
         except BaseException as e:  # reported by the main thread
@@ -362,18 +375,32 @@ def report(f: Figures, *, seed: int, n_objects: int, object_set: str, voxel: flo
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from affordgrasp.commands.console import voxel as voxel_edge  # the command's own check
+    from affordgrasp.commands.console import speed as pace  # the command's own checks
+    from affordgrasp.commands.console import voxel as voxel_edge
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--n-objects", type=int, default=6)
     ap.add_argument("--object-set", choices=("paper", "full"), default="paper")
     ap.add_argument("--voxel", type=voxel_edge, default=0.01, help="m (default 0.01)")
+    ap.add_argument(
+        "--speed",
+        type=pace,
+        default=1.0,
+        help="simulated s per s (default 1: real time, as `affordgrasp console --sim`; "
+        "0: as fast as it goes)",
+    )
     ap.add_argument("--json", metavar="OUT.json", help="also write the figures here")
     args = ap.parse_args(argv)
     if args.seed < 0 or args.n_objects < 1:
         ap.error("--seed must be >= 0 and --n-objects >= 1")
-    f = run(seed=args.seed, n_objects=args.n_objects, object_set=args.object_set, voxel=args.voxel)
+    f = run(
+        seed=args.seed,
+        n_objects=args.n_objects,
+        object_set=args.object_set,
+        voxel=args.voxel,
+        speed=args.speed,
+    )
     print(
         report(
             f,
