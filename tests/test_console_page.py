@@ -158,7 +158,7 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     chosen, at = clickable_green(page)
     page.mouse.click(at["x"], at["y"])
     page.wait_for_function(
-        "document.getElementById('st-phase').textContent.includes('(')", timeout=60_000
+        "window.console_debug.executionPhasesSeen().includes('pre_pose')", timeout=60_000
     )
     shot = os.environ.get("AFFORDGRASP_CONSOLE_SCREENSHOT")
     if shot:  # docs/console.png: the page during a grasp, the hand closing on the bar
@@ -201,7 +201,7 @@ def test_the_abort_button_stops_a_running_grasp(
     _, at = clickable_green(page)
     page.mouse.click(at["x"], at["y"])
     page.wait_for_function(
-        "document.getElementById('st-phase').textContent.includes('(')", timeout=60_000
+        "window.console_debug.executionPhasesSeen().includes('pre_pose')", timeout=60_000
     )
     page.click("#abort")
     page.locator("#log li.aborted").first.wait_for(timeout=240_000)

@@ -229,7 +229,7 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     )
     _press(page, TRIGGER)
     page.wait_for_function(
-        "document.getElementById('st-phase').textContent.includes('(')", timeout=60_000
+        "window.console_debug.executionPhasesSeen().includes('pre_pose')", timeout=60_000
     )
     outcome = page.locator("#log li.placed, #log li.failed, #log li.aborted")
     outcome.first.wait_for(timeout=240_000)

@@ -265,6 +265,9 @@ const QUIET_S = 5; // the server's heartbeat comes every 2 s: a link this quiet 
 let pendingCloud = null; // the `cloud` announcement whose binary message comes next
 let offer = null;
 let mode = null;
+// Every execution phase the page was told of: a phase may come and go within one task when the
+// page is slow (a VR frame in software), so its tests ask this rather than poll the status.
+const executionPhasesSeen = new Set();
 let chosen = null;
 let retry = 500;
 
@@ -310,6 +313,7 @@ function receive(m) {
       break;
     case 'state':
       serverWall = [m.link.wall, performance.now()];
+      if (m.execution_phase) executionPhasesSeen.add(m.execution_phase);
       $('st-mode').textContent = m.mode;
       $('mode').value = m.mode;
       camera2d.setMode(m.mode);
@@ -441,6 +445,7 @@ window.console_debug = {
   },
   render: () => renderer.render(scene, camera),
   offer: () => offer,
+  executionPhasesSeen: () => [...executionPhasesSeen],
   figures: () => ({ ...figures }),
   camera2d: camera2d.debug,
   link: () => ws,
