@@ -116,10 +116,12 @@ def offer_with_a_pull() -> Any:
 
 
 def wait_for_choice(page: Any) -> None:
-    """Until the robot offers hands and waits for the operator's choice."""
+    """Until the robot offers hands and waits for the operator's choice, and the view has
+    been pointed at the cloud (its announcement follows the offer's: screen positions taken
+    before would not be where a click lands)."""
     page.wait_for_function(
         "document.getElementById('st-offer').textContent.includes('waiting')"
-        " && window.console_debug.hands_shown().length > 0",
+        " && window.console_debug.hands_shown().length > 0 && window.console_debug.framed()",
         timeout=240_000,
         polling=500,
     )

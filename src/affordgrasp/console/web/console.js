@@ -84,10 +84,13 @@ const xr = installXR({
   renderer, scene, camera, controls, world, hands, describe, choose, clear, abort, log: logLine,
   box: () => offer?.box ?? null,
 });
+let frames = 0; // drawn so far
+let framedAt = null; // the frame count when the view was pointed at the first cloud
 renderer.setAnimationLoop(() => {
   if (!renderer.xr.isPresenting) controls.update();
   xr.update();
   renderer.render(scene, camera);
+  frames++;
 });
 
 /** The binary cloud that follows a `cloud` message: n int16 mm xyz, then n uint8 RGB. */
@@ -110,6 +113,7 @@ function showCloud(announced, buffer) {
   cloudMaterial.size = 1.2 * announced.voxel;
   if (!framed && n > 0) {
     framed = true;
+    framedAt = frames;
     const c = g.boundingSphere.center;
     controls.target.copy(c);
     camera.position.set(c.x + 0.2, c.y - 1.2, c.z + 1.0); // from the robot's right, clear of it
@@ -445,6 +449,9 @@ window.console_debug = {
   },
   render: () => renderer.render(scene, camera),
   offer: () => offer,
+  /** Whether the view has been pointed at the first cloud and drawn since: screen positions
+   * taken from now on stay where they are until the operator moves the view. */
+  framed: () => framedAt !== null && frames > framedAt,
   executionPhasesSeen: () => [...executionPhasesSeen],
   figures: () => ({ ...figures }),
   camera2d: camera2d.debug,
