@@ -83,3 +83,29 @@ def test_the_console_commands_episode_is_the_one_its_arguments_ask_for() -> None
     config = episode_config(args)
     assert (config.mobile, config.n_objects, config.object_set) == (True, 3, "paper")
     assert not episode_config(build_parser().parse_args(["console", "--sim"])).mobile
+
+
+@pytest.mark.parametrize(
+    ("option", "bad", "says"),
+    [
+        ("--port", "http", "an integer 0-65535"),
+        ("--port", "70000", "an integer 0-65535"),
+        ("--voxel", "fine", "a number of metres"),
+        ("--voxel", "0.5", "in (0, 0.2] m"),
+        ("--voxel", "nan", "in (0, 0.2] m"),
+        ("--speed", "fast", "a number"),
+        ("--speed", "-1", ">= 0"),
+        ("--speed", "inf", ">= 0"),
+    ],
+)
+def test_a_bad_number_is_refused_in_one_line_saying_what_it_must_be(
+    option: str, bad: str, says: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from affordgrasp.cli import build_parser
+
+    with pytest.raises(SystemExit) as e:
+        build_parser().parse_args(["console", option, bad])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert option in err and f"must be {says}" in err and bad in err, err
+    assert len(err.strip().splitlines()) == 1, err

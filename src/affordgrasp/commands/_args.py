@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from typing import NoReturn
+from collections.abc import Callable
+from typing import NoReturn, TypeVar
+
+T = TypeVar("T", int, float)
 
 
 class Parser(argparse.ArgumentParser):
@@ -14,12 +17,23 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def seed(text: str) -> int:
-    """A seed: a non-negative integer (NumPy's generators take no other)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
+def bounded(
+    cast: Callable[[str], T], ok: Callable[[T], bool], what: str, *, read_as: str | None = None
+) -> Callable[[str], T]:
+    """An argument type: the text read by ``cast`` (``read_as`` says what it must read as,
+    default ``what``) and accepted when ``ok``; refused with what it ``must be``."""
+
+    def parse(text: str) -> T:
+        try:
+            value = cast(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {read_as or what}, got {text!r}") from None
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+        return value
+
+    return parse
+
+
+# A seed: a non-negative integer (NumPy's generators take no other).
+seed = bounded(int, lambda v: v >= 0, "a non-negative integer")

@@ -8,44 +8,21 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from affordgrasp.commands._args import seed
+from affordgrasp.commands._args import bounded, seed
 from affordgrasp.errors import InputError
 from affordgrasp.loop import MODES
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
-def port(text: str) -> int:
-    """A TCP port, 0-65535 (0: any free one)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer 0-65535, got {text!r}") from None
-    if not 0 <= value < 65536:
-        raise argparse.ArgumentTypeError(f"must be an integer 0-65535, got {value}")
-    return value
-
-
-def voxel(text: str) -> float:
-    """A voxel edge in metres: positive, at most 0.2 m (coarser shows no object)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of metres, got {text!r}") from None
-    if not 0 < value <= 0.2:
-        raise argparse.ArgumentTypeError(f"must be in (0, 0.2] m, got {value}")
-    return value
-
-
-def speed(text: str) -> float:
-    """A pace: simulated seconds per wall second, >= 0 (0: unpaced)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be >= 0 (0: as fast as it goes), got {value}")
-    return value
+# A TCP port (0: any free one).
+port = bounded(int, lambda v: 0 <= v < 65536, "an integer 0-65535")
+# A voxel edge in metres: positive, at most 0.2 m (coarser shows no object).
+voxel = bounded(float, lambda v: 0 < v <= 0.2, "in (0, 0.2] m", read_as="a number of metres")
+# A pace: simulated seconds per wall second (0: unpaced).
+speed = bounded(
+    float, lambda v: 0 <= v < float("inf"), ">= 0 (0: as fast as it goes)", read_as="a number"
+)
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
