@@ -115,6 +115,22 @@ def offer_with_a_pull() -> Any:
     )
 
 
+def result_of(out: list[Any]) -> Any:
+    """The finished episode's result (``episode``'s list), or the error it raised."""
+    (result,) = out
+    assert not isinstance(result, BaseException), result
+    return result
+
+
+def the_one_grasp(out: list[Any], logged: str) -> Any:
+    """The episode's only grasp execution, whose outcome the page's log line ``logged`` gave."""
+    result = result_of(out)
+    assert result.grasp_executions == 1
+    (grasp,) = result.grasps
+    assert grasp.success == ("placed" in logged)
+    return grasp
+
+
 def wait_for_choice(page: Any) -> None:
     """Until the robot offers hands and waits for the operator's choice, and the view has
     been pointed at the cloud (its announcement follows the offer's: screen positions taken

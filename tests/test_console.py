@@ -357,6 +357,30 @@ def test_the_robot_message_carries_the_encoders_and_only_when_something_moved(
     server.operator.tick(force=True)
 
 
+def test_a_robot_without_tick_callbacks_is_sampled_as_the_executor_polls_abort(
+    server: ConsoleServer,
+) -> None:
+    """A robot that does not call back after its ticks (a real driver; here the simulated one
+    seen through ``BaseFrameRobot``, which has no callbacks) is sampled when the executor
+    polls ``should_abort``: its arm's motion reaches the page."""
+    from affordgrasp.execution._stance import BaseFrameRobot
+    from affordgrasp.sim.cell import Cell, CellConfig
+    from affordgrasp.sim.sim_robot import SimRobot
+
+    sim = SimRobot(Cell([], config=CellConfig(robot=True)))
+    robot = BaseFrameRobot(sim, SE3())
+    c = Client(server)
+    server.operator.watch(robot, interval_s=0.0)
+    first = c.until(lambda m: isinstance(m, RobotMessage))
+    sim.set_arm_targets("right", sim.arm_joint_positions("right") + 0.3)
+    for _ in range(50):  # as the executor does: a control tick, then the abort poll
+        sim.wait(sim.control_dt)
+        assert not server.operator.should_abort()
+    moved = c.until(lambda m: isinstance(m, RobotMessage), timeout_s=5)
+    assert moved.joints != first.joints
+    c.close()
+
+
 # --- the operator, with an offer made of real types -----------------------------------------
 
 

@@ -21,6 +21,8 @@ from _browser import (
     episode,
     offer_with_a_pull,
     open_page,
+    result_of,
+    the_one_grasp,
     wait_for_choice,
 )
 from affordgrasp.console import ConsoleServer
@@ -180,11 +182,7 @@ def test_the_canvas_draws_the_cloud_and_clicking_a_green_hand_executes_it(
     figures = page.evaluate("window.console_debug.figures()")
     assert figures["grasps"] == 1 and figures["placed"] == ("placed" in text)
     end_episode(page, t)
-    (result,) = out
-    assert not isinstance(result, BaseException), result
-    assert result.grasp_executions == 1
-    assert result.grasps[0].affordance["id"] == chosen
-    assert result.grasps[0].success == ("placed" in text)
+    assert the_one_grasp(out, text).affordance["id"] == chosen
     assert page.errors == []
     page.close()
 
@@ -206,9 +204,7 @@ def test_the_abort_button_stops_a_running_grasp(
     page.click("#abort")
     page.locator("#log li.aborted").first.wait_for(timeout=240_000)
     end_episode(page, t)
-    (result,) = out
-    assert not isinstance(result, BaseException), result
-    assert [g.success for g in result.grasps] == [False]
+    assert [g.success for g in result_of(out).grasps] == [False]
     assert page.errors == []
     page.close()
 
@@ -271,11 +267,8 @@ def test_a_line_drawn_on_the_camera_image_in_manual_mode_executes_a_grasp(
     outcome.first.wait_for(timeout=240_000)
     text = outcome.first.inner_text()
     end_episode(page, t)
-    (result,) = out
-    assert not isinstance(result, BaseException), result
-    assert result.grasp_executions == 1
-    assert result.grasps[0].by == "line" and result.grasps[0].mode == "manual"
-    assert result.grasps[0].success == ("placed" in text)
+    grasp = the_one_grasp(out, text)
+    assert grasp.by == "line" and grasp.mode == "manual"
 
 
 @pytest.mark.sim

@@ -18,6 +18,8 @@ from _browser import (
     green_ids,
     offer_with_a_pull,
     open_page,
+    result_of,
+    the_one_grasp,
     wait_for_choice,
 )
 from affordgrasp.console import ConsoleServer
@@ -246,11 +248,7 @@ def test_in_emulated_vr_the_trigger_on_a_green_hand_executes_it(
     eye = page.evaluate("window.console_debug.camera.position.toArray()")
     assert max(abs(a - b) for a, b in zip(eye, desktop_eye, strict=True)) < 1e-6, eye
     end_episode(page, t)
-    (result,) = out
-    assert not isinstance(result, BaseException), result
-    assert result.grasp_executions == 1
-    assert result.grasps[0].affordance["id"] == chosen
-    assert result.grasps[0].success == ("placed" in text)
+    assert the_one_grasp(out, text).affordance["id"] == chosen
     assert page.errors == []
     page.close()
 
@@ -280,8 +278,7 @@ def test_in_emulated_vr_a_clears_the_hands_and_b_aborts_a_grasp(
     assert "aborted" in outcome.first.inner_text()
     _release(page, B)
     end_episode(page, t)
-    (result,) = out
-    assert not isinstance(result, BaseException), result
+    result = result_of(out)
     assert [g.success for g in result.grasps] == [False]
     assert [e["kind"] for e in result.events].count("clear") == 1
     assert page.errors == []

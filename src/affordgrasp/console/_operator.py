@@ -160,6 +160,7 @@ class ConsoleOperator:
         self._clients = 0
         self._log: deque[LogEntry] = deque(maxlen=log_size)
         self._robot: RobotStateSampler | None = None
+        self._robot_ticks = False  # the watched robot calls back after each tick (sampled then)
 
     def __repr__(self) -> str:
         return f"ConsoleOperator(mode={self._mode!r}, phase={self._phase!r})"
@@ -250,6 +251,7 @@ class ConsoleOperator:
             if self._robot is sampler:  # not once another robot is watched
                 self.tick()
 
+        self._robot_ticks = isinstance(robot, TickingRobot)
         if isinstance(robot, TickingRobot):
             robot.add_tick_callback(after_tick)
         self.tick(force=True)
@@ -303,7 +305,8 @@ class ConsoleOperator:
             return control
 
     def should_abort(self) -> bool:
-        self.tick()  # polled every control tick of an execution
+        if not self._robot_ticks:  # polled every control tick of an execution
+            self.tick()
         with self._cv:
             return self._abort or self._closed
 

@@ -69,7 +69,6 @@ function showBox(b) {
 // ARMAR-6 in its measured pose; a model that cannot load (no armar package) is said in the log.
 const robot = new RobotView(TOKEN, (text) => logLine('refused', text));
 world.add(robot.group);
-let framed = false; // the view is pointed at the first cloud once; the operator moves it after
 
 function resize() {
   const w = view.clientWidth, h = view.clientHeight;
@@ -85,7 +84,9 @@ const xr = installXR({
   box: () => offer?.box ?? null,
 });
 let frames = 0; // drawn so far
-let framedAt = null; // the frame count when the view was pointed at the first cloud
+// The frame count when the view was pointed at the first cloud (once: the operator moves it
+// after), null before.
+let framedAt = null;
 renderer.setAnimationLoop(() => {
   if (!renderer.xr.isPresenting) controls.update();
   xr.update();
@@ -111,8 +112,7 @@ function showCloud(announced, buffer) {
   cloud.geometry.dispose();
   cloud.geometry = g;
   cloudMaterial.size = 1.2 * announced.voxel;
-  if (!framed && n > 0) {
-    framed = true;
+  if (framedAt === null && n > 0) {
     framedAt = frames;
     const c = g.boundingSphere.center;
     controls.target.copy(c);
